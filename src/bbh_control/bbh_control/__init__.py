@@ -1,0 +1,1 @@
+"""Controller node running bbh_core controllers on hardware state."""

@@ -1,0 +1,128 @@
+"""Signal-level DAQ model: sensor emulation (simulator side) and calibration (bbh_hw side).
+
+The simulator turns ground truth into what the Sensoray 526 would read
+(volts, raw counter values, Table 3.10); ``bbh_hw`` turns those back into SI
+with :class:`Calibration`.  Because both sides are here, the in-process run
+and the ROS graph apply exactly the same conversions.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .params import RobotParams
+
+
+class CommandRejected(ValueError):
+    """A valve command was NaN, infinite or of the wrong length; the valve goes to null."""
+
+
+def quantise(volts: np.ndarray, bits: int, range_v: float) -> np.ndarray:
+    """Clip to ±range_v and round to the converter's LSB (2·range / 2^bits) [V]."""
+    lsb = 2.0 * range_v / (1 << bits)
+    clipped = np.clip(volts, -range_v, range_v - lsb)
+    return np.round(clipped / lsb) * lsb
+
+
+@dataclass(frozen=True)
+class MeasuredState:
+    """SI readings of one period; arrays have shape (n_actuators,)."""
+
+    piston_position_m: np.ndarray
+    piston_pressure_pa: np.ndarray
+
+
+class SensorEmulator:
+    """Ground truth -> ADC volts and encoder counts, as the real sensors would report them.
+
+    Potentiometer: ``pot_volts_per_m`` with 0 V at mid-stroke, saturating at
+    the ends of its range (Table 3.6).  Pressure transducer: 0-5 V for
+    0-160 bar (§3.1.3.3), clipped to its output range.  All channels are
+    quantised by the 16-bit ±10 V converter (Table 3.10).
+    """
+
+    def __init__(self, robot: RobotParams):
+        self.robot = robot
+        s, d = robot.sensors, robot.daq
+        self._pot_ch = np.array(d.position_channels, dtype=int)
+        self._p_ch = np.array(d.pressure_channels, dtype=int)
+        self._pot_limit_v = 0.5 * s.pot_range_m * s.pot_volts_per_m
+        self._analog = np.zeros(d.analog_in_channels)
+        self._counts = np.zeros(d.encoder_channels, dtype=np.uint32)
+
+    def analog_inputs_v(self, piston_position_m: np.ndarray,
+                        piston_pressure_pa: np.ndarray) -> np.ndarray:
+        """ADC voltages, shape (analog_in_channels,) [V]."""
+        s, d = self.robot.sensors, self.robot.daq
+        a = np.zeros(d.analog_in_channels)
+        a[self._pot_ch] = np.clip(piston_position_m * s.pot_volts_per_m, -self._pot_limit_v,
+                                  self._pot_limit_v)
+        a[self._p_ch] = np.clip(piston_pressure_pa / s.pressure_pa_per_v, 0.0, s.pressure_max_v)
+        return quantise(a, d.converter_bits, d.converter_range_v)
+
+    def encoder_counts(self) -> np.ndarray:
+        """Raw counter values, shape (encoder_channels,); the bench rig has no joint encoders."""
+        return self._counts.copy()
+
+
+class Calibration:
+    """bbh_hw's conversions: ADC volts -> SI, valve drive -> DAC volts.
+
+    ``drive`` is the normalised valve command: 1.0 is the rated spool current
+    (1 A, Table 3.2), i.e. rated_current / K_mc = 10 V into the Escon
+    motor controller (K_mc = 0.1 A/V, §3.2.1.2), clamped to its ±10 V input
+    range (Table 3.5) and quantised by the 16-bit DAC.
+    """
+
+    def __init__(self, robot: RobotParams):
+        self.robot = robot
+        d = robot.daq
+        self._pot_ch = np.array(d.position_channels, dtype=int)
+        self._p_ch = np.array(d.pressure_channels, dtype=int)
+        self._valve_ch = np.array(d.valve_channels, dtype=int)
+        valve = robot.actuators[0].valve
+        self.volts_per_unit_drive = valve.rated_current_a / valve.motor_controller_gain_a_per_v
+        self.output_limit_v = valve.input_limit_v
+        self.n_actuators = len(robot.actuators)
+
+    def to_si(self, analog_in_v: np.ndarray) -> MeasuredState:
+        """Convert one ADC sample, shape (analog_in_channels,), to SI."""
+        s = self.robot.sensors
+        a = np.asarray(analog_in_v, dtype=float)
+        if a.shape != (self.robot.daq.analog_in_channels,):
+            raise ValueError(f'analog_in_v has shape {a.shape}, expected '
+                             f'({self.robot.daq.analog_in_channels},)')
+        return MeasuredState(a[self._pot_ch] / s.pot_volts_per_m,
+                             a[self._p_ch] * s.pressure_pa_per_v)
+
+    def null_outputs_v(self) -> np.ndarray:
+        """DAC voltages with every valve at null, shape (analog_out_channels,)."""
+        return np.zeros(self.robot.daq.analog_out_channels)
+
+    def drive_to_outputs_v(self, drive: np.ndarray, dither_v: float | np.ndarray = 0.0
+                           ) -> np.ndarray:
+        """Valve drives, shape (n_actuators,), -> DAC voltages (analog_out_channels,) [V].
+
+        :raises CommandRejected: for a wrong length or any non-finite drive,
+            naming the offending value.  The caller must then output
+            :meth:`null_outputs_v`.
+        """
+        d = np.asarray(drive, dtype=float)
+        if d.shape != (self.n_actuators,):
+            raise CommandRejected(f'valve command has {d.size} values, expected '
+                                  f'{self.n_actuators} ({", ".join(self.robot.actuator_names)})')
+        for name, value in zip(self.robot.actuator_names, d):
+            if not math.isfinite(value):
+                raise CommandRejected(f'valve command for {name!r} is {value!r}; valve set to null')
+        volts = d * self.volts_per_unit_drive + dither_v
+        volts = np.clip(volts, -self.output_limit_v, self.output_limit_v)
+        out = self.null_outputs_v()
+        out[self._valve_ch] = volts
+        dq = self.robot.daq
+        return quantise(out, dq.converter_bits, dq.converter_range_v)
+
+    def outputs_to_valve_volts(self, analog_out_v: np.ndarray) -> np.ndarray:
+        """Simulator side: pick each valve's motor-controller voltage, shape (n_actuators,)."""
+        return np.asarray(analog_out_v, dtype=float)[self._valve_ch]

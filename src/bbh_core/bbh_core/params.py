@@ -1,0 +1,483 @@
+"""Typed, validated robot parameters loaded from a ROS 2 params file.
+
+``config/bbh1.yaml`` and ``config/bbh2.yaml`` are ordinary ROS 2 params
+files.  The robot's physical parameters live under the ``/**`` wildcard
+section so that every node sees the same robot; node-specific settings live
+under the node's name.  Nested YAML maps flatten to dotted names, exactly as
+rcl does (``valve: {flow_coefficient: ..}`` -> ``valve.flow_coefficient``).
+
+One schema (:class:`ParamSpec` lists) serves both routes into the code:
+
+* a ROS node declares every spec as a parameter with a descriptor
+  (``bbh_tools.node_support.declare_schema``) and hands the values here;
+* an in-process run reads the same file with :func:`load_params_file`.
+
+Both end in :func:`validate`, which rejects unknown keys, missing keys, wrong
+types and out-of-range values with a :class:`ParamsError` naming the key.
+"""
+from __future__ import annotations
+
+import math
+import pathlib
+from dataclasses import dataclass, field
+from typing import Any, Iterable, Mapping, Sequence
+
+import yaml
+
+WILDCARD = '/**'
+
+
+class ParamsError(ValueError):
+    """A parameter is missing, unknown, of the wrong type or out of range."""
+
+    def __init__(self, key: str, problem: str):
+        self.key = key
+        self.problem = problem
+        super().__init__(f"parameter '{key}': {problem}")
+
+
+class ParamsFileError(ValueError):
+    """The params file is missing or is not a valid ROS 2 params file."""
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One declared parameter: name, kind, unit-bearing description and limits.
+
+    ``kind`` is one of float, int, bool, str, float[], int[], str[], bool[].
+    ``default=None`` means the value must come from the params file.
+    """
+
+    name: str
+    kind: str
+    description: str
+    default: Any = None
+    minimum: float | None = None
+    maximum: float | None = None
+    exclusive_minimum: bool = False
+    choices: tuple | None = None
+    read_only: bool = True
+
+
+_SCALAR_TYPES = {'float': float, 'int': int, 'bool': bool, 'str': str}
+
+
+def _check_scalar(key: str, kind: str, value: Any) -> Any:
+    py = _SCALAR_TYPES[kind]
+    if kind == 'float':
+        if isinstance(value, bool) or not isinstance(value, float):
+            if isinstance(value, int) and not isinstance(value, bool):
+                raise ParamsError(key, f'expected a float, got the integer {value!r} '
+                                       f'(write {value}.0)')
+            raise ParamsError(key, f'expected a float, got {type(value).__name__} {value!r}')
+        if not math.isfinite(value):
+            raise ParamsError(key, f'must be finite, got {value!r}')
+        return value
+    if kind == 'int' and (isinstance(value, bool) or not isinstance(value, int)):
+        raise ParamsError(key, f'expected an integer, got {type(value).__name__} {value!r}')
+    if not isinstance(value, py):
+        raise ParamsError(key, f'expected {kind}, got {type(value).__name__} {value!r}')
+    return value
+
+
+def _check_value(spec: ParamSpec, value: Any) -> Any:
+    key = spec.name
+    if spec.kind.endswith('[]'):
+        if not isinstance(value, (list, tuple)):
+            raise ParamsError(key, f'expected a list of {spec.kind[:-2]}, got {value!r}')
+        items = [_check_scalar(f'{key}[{i}]', spec.kind[:-2], v) for i, v in enumerate(value)]
+        for i, v in enumerate(items):
+            _check_range(spec, f'{key}[{i}]', v)
+        return tuple(items)
+    value = _check_scalar(key, spec.kind, value)
+    _check_range(spec, key, value)
+    return value
+
+
+def _check_range(spec: ParamSpec, key: str, value: Any) -> None:
+    if spec.choices is not None and value not in spec.choices:
+        raise ParamsError(key, f'{value!r} is not one of {", ".join(map(str, spec.choices))}')
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        if spec.minimum is not None:
+            if spec.exclusive_minimum and not value > spec.minimum:
+                raise ParamsError(key, f'must be > {spec.minimum}, got {value!r}')
+            if not spec.exclusive_minimum and value < spec.minimum:
+                raise ParamsError(key, f'must be >= {spec.minimum}, got {value!r}')
+        if spec.maximum is not None and value > spec.maximum:
+            raise ParamsError(key, f'must be <= {spec.maximum}, got {value!r}')
+
+
+def validate(values: Mapping[str, Any], specs: Iterable[ParamSpec],
+             allow_extra: Iterable[str] = ()) -> dict[str, Any]:
+    """Check ``values`` against ``specs``; return them with defaults filled in.
+
+    :raises ParamsError: for the first unknown, missing, mistyped or
+        out-of-range key.
+    """
+    specs = list(specs)
+    known = {s.name for s in specs} | set(allow_extra)
+    unknown = sorted(k for k in values if k not in known)
+    if unknown:
+        raise ParamsError(unknown[0], f'unknown parameter (unknown keys: {", ".join(unknown)})')
+    out: dict[str, Any] = {}
+    for spec in specs:
+        if spec.name in values:
+            out[spec.name] = _check_value(spec, values[spec.name])
+        elif spec.default is not None:
+            out[spec.name] = _check_value(spec, spec.default)
+        else:
+            raise ParamsError(spec.name, 'missing from the params file')
+    return out
+
+
+# --------------------------------------------------------------------------- file loading
+
+def _flatten(prefix: str, tree: Any, out: dict[str, Any]) -> None:
+    if isinstance(tree, dict):
+        for k, v in tree.items():
+            if not isinstance(k, str):
+                raise ParamsFileError(f'key {k!r} under {prefix or "ros__parameters"} '
+                                      'is not a string')
+            _flatten(f'{prefix}.{k}' if prefix else k, v, out)
+    else:
+        out[prefix] = tree
+
+
+def load_params_file(path: str | pathlib.Path) -> dict[str, dict[str, Any]]:
+    """Read a ROS 2 params file into ``{node_name: {dotted_key: value}}``.
+
+    The ``/**`` section is returned under ``'/**'`` and merged into every
+    node section (node keys win), as rcl does.
+
+    :raises ParamsFileError: if the file is missing, is not YAML, or lacks
+        ``ros__parameters``.
+    """
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise ParamsFileError(f'params file {str(path)!r} does not exist')
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ParamsFileError(f'params file {str(path)!r} is not valid YAML: {exc}') from None
+    if not isinstance(doc, dict) or not doc:
+        raise ParamsFileError(f'params file {str(path)!r} is empty or not a mapping of nodes')
+    sections: dict[str, dict[str, Any]] = {}
+    for node_name, body in doc.items():
+        if not isinstance(body, dict) or set(body) != {'ros__parameters'}:
+            raise ParamsFileError(f'params file {str(path)!r}: section {node_name!r} must hold '
+                                  'exactly one key, ros__parameters')
+        flat: dict[str, Any] = {}
+        _flatten('', body['ros__parameters'] or {}, flat)
+        sections[str(node_name).lstrip('/') if node_name != WILDCARD else WILDCARD] = flat
+    common = sections.get(WILDCARD, {})
+    merged = {WILDCARD: dict(common)}
+    for name, flat in sections.items():
+        if name != WILDCARD:
+            merged[name] = {**common, **flat}
+    return merged
+
+
+def node_params(path: str | pathlib.Path, node_name: str) -> dict[str, Any]:
+    """The flat parameters a node called ``node_name`` would receive from ``path``."""
+    sections = load_params_file(path)
+    return sections.get(node_name, sections[WILDCARD])
+
+
+# --------------------------------------------------------------------------- robot schema
+
+def _f(name, description, minimum=None, exclusive=True, maximum=None, default=None):
+    return ParamSpec(name, 'float', description, default=default, minimum=minimum,
+                     exclusive_minimum=exclusive, maximum=maximum)
+
+
+RIG_KINDS = ('bench_leg',)
+
+
+def robot_specs(values: Mapping[str, Any]) -> list[ParamSpec]:
+    """Schema of the robot section.  Per-actuator keys follow ``actuators.names``."""
+    specs = [
+        ParamSpec('robot.name', 'str', 'robot identifier, e.g. bbh1'),
+        ParamSpec('robot.rig', 'str', 'mechanical rig / constraint model', choices=RIG_KINDS),
+        _f('timing.control_period_s', 'control (DAQ) period [s]; thesis 1 kHz (Table 3.10)', 0.0),
+        ParamSpec('timing.integration_substeps', 'int',
+                  'fixed RK4 steps of the plant inside one control period', minimum=1),
+        _f('hydraulics.supply_pressure_pa', 'supply pressure P_s [Pa] (Table 3.11)', 0.0),
+        _f('hydraulics.return_pressure_pa', 'tank/return pressure [Pa]', 0.0, exclusive=False),
+        _f('hydraulics.bulk_modulus_pa', 'effective oil bulk modulus B incl. hose [Pa]', 0.0),
+        _f('cylinder.piston_area_m2', 'full piston area A_p [m^2] (Table 3.11)', 0.0),
+        _f('cylinder.annulus_area_m2', 'annulus area A_a [m^2] (Table 3.11)', 0.0),
+        _f('cylinder.stroke_m', 'stroke [m] (Table 3.3)', 0.0),
+        _f('cylinder.end_stop_margin_m', 'buffer offset from each stroke end [m] (§3.1.2.3)',
+           0.0, exclusive=False),
+        _f('cylinder.end_stop_stiffness_n_per_m', 'end-stop buffer stiffness [N/m]', 0.0),
+        _f('cylinder.end_stop_damping_n_s_per_m', 'end-stop buffer damping [N s/m]', 0.0,
+           exclusive=False),
+        _f('cylinder.coulomb_friction_n', 'Coulomb friction F_c [N] (§3.3.1)', 0.0,
+           exclusive=False),
+        _f('cylinder.viscous_friction_n_s_per_m', 'low-speed friction slope f_v [N s/m] (eq 3-3)',
+           0.0),
+        _f('valve.flow_coefficient_m4_per_s_sqrt_n', 'valve flow coefficient K_v (Table 3.11)',
+           0.0),
+        _f('valve.spool_natural_frequency_rad_s', 'spool natural frequency w_v [rad/s]', 0.0),
+        _f('valve.spool_damping_ratio', 'spool damping ratio zeta_v [-]', 0.0),
+        _f('valve.backlash_width_a', 'hysteresis backlash dead-band width u_w [A]', 0.0,
+           exclusive=False),
+        _f('valve.rated_current_a', 'current for full spool opening [A] (Table 3.2)', 0.0),
+        _f('valve.pressure_regularisation_pa',
+           'orifice law is linear below about this pressure drop [Pa]', 0.0),
+        _f('motor_controller.gain_a_per_v', 'Escon 24/2 voltage-to-current gain K_mc [A/V]', 0.0),
+        _f('motor_controller.input_limit_v', 'analog input range +/- [V] (Table 3.5)', 0.0),
+        _f('hose.loss_coefficient_m4_per_s_sqrt_n', 'hose loss factor K_h (eq 3-10)', 0.0),
+        _f('accumulator.precharge_pressure_pa', 'gas pre-charge pressure P_0 [Pa] (Table 3.11)',
+           0.0),
+        _f('accumulator.initial_gas_volume_m3', 'initial gas volume V_0 [m^3] (Table 3.11)', 0.0),
+        _f('accumulator.mean_working_pressure_pa', 'mean working pressure P_m [Pa] (eq 3-9)', 0.0),
+        _f('accumulator.adiabatic_index', 'adiabatic index n [-] (eq 3-8)', 1.0, exclusive=False),
+        ParamSpec('actuators.names', 'str[]', 'valve-actuator pairs, in DAQ channel order'),
+        _f('sensors.pot_volts_per_m', 'potentiometer gain [V/m] (Table 3.6: 5 V over 100 mm)',
+           0.0),
+        _f('sensors.pot_range_m', 'potentiometer measurement range [m] (Table 3.6)', 0.0),
+        _f('sensors.pressure_pa_per_v', 'pressure transducer gain [Pa/V] (§3.1.3.3)', 0.0),
+        _f('sensors.pressure_max_v', 'pressure transducer full-scale output [V] (Table 3.8)', 0.0),
+        ParamSpec('sensors.encoder_counts_per_rev', 'int',
+                  'encoder counts per joint revolution (§3.1.3.2)', minimum=1),
+        ParamSpec('daq.analog_in_channels', 'int', 'ADC channels (Table 3.10)', minimum=1),
+        ParamSpec('daq.analog_out_channels', 'int', 'DAC channels (Table 3.10)', minimum=1),
+        ParamSpec('daq.encoder_channels', 'int', 'encoder channels (Table 3.10)', minimum=0),
+        ParamSpec('daq.converter_bits', 'int', 'ADC/DAC resolution [bit] (Table 3.10)',
+                  minimum=1, maximum=24),
+        _f('daq.converter_range_v', 'ADC/DAC range +/- [V] (Table 3.10)', 0.0),
+        ParamSpec('daq.encoder_bits', 'int', 'encoder counter width [bit] (Table 3.10)',
+                  minimum=1, maximum=32),
+        ParamSpec('daq.position_channels', 'int[]', 'ADC channel of each actuator potentiometer',
+                  minimum=0),
+        ParamSpec('daq.pressure_channels', 'int[]', 'ADC channel of each piston-side transducer',
+                  minimum=0),
+        ParamSpec('daq.valve_channels', 'int[]', 'DAC channel of each valve motor controller',
+                  minimum=0),
+        _f('rig.load_mass_kg', 'moving mass on the leg actuator [kg]', 0.0),
+        _f('rig.gravity_m_s2', 'gravitational acceleration [m/s^2]', 0.0, exclusive=False),
+        _f('rig.initial_position_m', 'initial piston position, 0 = mid-stroke [m]'),
+    ]
+    names = values.get('actuators.names') or ()
+    if isinstance(names, (list, tuple)):
+        for n in names:
+            specs.append(ParamSpec(f'actuators.{n}.has_accumulator', 'bool',
+                                   f'{n}: accumulator on the piston side (BBH1 legs, §3.1)'))
+            specs.append(_f(f'actuators.{n}.trapped_oil_volume_m3',
+                            f'{n}: oil volume between valve and piston V_t [m^3] (eq 4-6)', 0.0))
+    return specs
+
+
+@dataclass(frozen=True)
+class AccumulatorParams:
+    """Diaphragm accumulator, eqs 3-7 to 3-9."""
+
+    precharge_pressure_pa: float
+    initial_gas_volume_m3: float
+    mean_working_pressure_pa: float
+    adiabatic_index: float
+
+    @property
+    def mean_gas_volume_m3(self) -> float:
+        """V_m from V_0 P_0 = V_m P_m (eq 3-9)."""
+        return self.initial_gas_volume_m3 * self.precharge_pressure_pa / \
+            self.mean_working_pressure_pa
+
+
+@dataclass(frozen=True)
+class ValveParams:
+    flow_coefficient: float             # K_v [m^4/s/N^0.5]
+    spool_natural_frequency_rad_s: float
+    spool_damping_ratio: float
+    backlash_width_a: float
+    rated_current_a: float
+    pressure_regularisation_pa: float
+    motor_controller_gain_a_per_v: float
+    input_limit_v: float
+
+
+@dataclass(frozen=True)
+class ActuatorParams:
+    """One valve-actuator pair of the regenerative circuit (Fig 3.5 / 4.2)."""
+
+    name: str
+    piston_area_m2: float
+    annulus_area_m2: float
+    stroke_m: float
+    end_stop_margin_m: float
+    end_stop_stiffness_n_per_m: float
+    end_stop_damping_n_s_per_m: float
+    coulomb_friction_n: float
+    viscous_friction_n_s_per_m: float
+    hose_loss_coefficient: float        # K_h [m^4/s/N^0.5]
+    trapped_oil_volume_m3: float
+    bulk_modulus_pa: float
+    valve: ValveParams
+    accumulator: AccumulatorParams | None
+
+    @property
+    def travel_limit_m(self) -> float:
+        """Distance from mid-stroke to the buffer [m]."""
+        return 0.5 * self.stroke_m - self.end_stop_margin_m
+
+
+@dataclass(frozen=True)
+class SensorParams:
+    pot_volts_per_m: float
+    pot_range_m: float
+    pressure_pa_per_v: float
+    pressure_max_v: float
+    encoder_counts_per_rev: int
+
+
+@dataclass(frozen=True)
+class DaqParams:
+    analog_in_channels: int
+    analog_out_channels: int
+    encoder_channels: int
+    converter_bits: int
+    converter_range_v: float
+    encoder_bits: int
+    position_channels: tuple[int, ...]
+    pressure_channels: tuple[int, ...]
+    valve_channels: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class RigParams:
+    kind: str
+    load_mass_kg: float
+    gravity_m_s2: float
+    initial_position_m: float
+
+
+@dataclass(frozen=True)
+class RobotParams:
+    """Everything physical about one robot on one rig, in SI units."""
+
+    name: str
+    control_period_s: float
+    integration_substeps: int
+    supply_pressure_pa: float
+    return_pressure_pa: float
+    actuators: tuple[ActuatorParams, ...]
+    sensors: SensorParams
+    daq: DaqParams
+    rig: RigParams
+    source: str = field(default='', compare=False)
+
+    @property
+    def actuator_names(self) -> tuple[str, ...]:
+        return tuple(a.name for a in self.actuators)
+
+    @classmethod
+    def specs_for(cls, values: Mapping[str, Any]) -> list[ParamSpec]:
+        return robot_specs(values)
+
+    @classmethod
+    def from_values(cls, values: Mapping[str, Any], source: str = '',
+                    allow_extra: Iterable[str] = ()) -> 'RobotParams':
+        """Validate flat dotted ``values`` and build the typed object.
+
+        :raises ParamsError: naming the offending key.
+        """
+        v = validate(values, robot_specs(values), allow_extra=allow_extra)
+        names = v['actuators.names']
+        if not names:
+            raise ParamsError('actuators.names', 'must name at least one actuator')
+        if len(set(names)) != len(names):
+            raise ParamsError('actuators.names', f'duplicate names in {list(names)}')
+        for key in ('daq.position_channels', 'daq.pressure_channels', 'daq.valve_channels'):
+            if len(v[key]) != len(names):
+                raise ParamsError(key, f'needs one channel per actuator ({len(names)}), '
+                                       f'got {list(v[key])}')
+        for key in ('daq.position_channels', 'daq.pressure_channels'):
+            for ch in v[key]:
+                if ch >= v['daq.analog_in_channels']:
+                    raise ParamsError(key, f'channel {ch} >= daq.analog_in_channels')
+        for ch in v['daq.valve_channels']:
+            if ch >= v['daq.analog_out_channels']:
+                raise ParamsError('daq.valve_channels', f'channel {ch} >= daq.analog_out_channels')
+        if v['cylinder.annulus_area_m2'] >= v['cylinder.piston_area_m2']:
+            raise ParamsError('cylinder.annulus_area_m2', 'must be smaller than the piston area')
+        if v['cylinder.end_stop_margin_m'] >= 0.5 * v['cylinder.stroke_m']:
+            raise ParamsError('cylinder.end_stop_margin_m', 'must be less than half the stroke')
+        if v['hydraulics.return_pressure_pa'] >= v['hydraulics.supply_pressure_pa']:
+            raise ParamsError('hydraulics.return_pressure_pa', 'must be below the supply pressure')
+        acc = AccumulatorParams(v['accumulator.precharge_pressure_pa'],
+                                v['accumulator.initial_gas_volume_m3'],
+                                v['accumulator.mean_working_pressure_pa'],
+                                v['accumulator.adiabatic_index'])
+        if acc.mean_working_pressure_pa < acc.precharge_pressure_pa:
+            raise ParamsError('accumulator.mean_working_pressure_pa',
+                              'must be at least the pre-charge pressure')
+        valve = ValveParams(v['valve.flow_coefficient_m4_per_s_sqrt_n'],
+                            v['valve.spool_natural_frequency_rad_s'],
+                            v['valve.spool_damping_ratio'], v['valve.backlash_width_a'],
+                            v['valve.rated_current_a'], v['valve.pressure_regularisation_pa'],
+                            v['motor_controller.gain_a_per_v'],
+                            v['motor_controller.input_limit_v'])
+        actuators = []
+        for n in names:
+            actuators.append(ActuatorParams(
+                name=n, piston_area_m2=v['cylinder.piston_area_m2'],
+                annulus_area_m2=v['cylinder.annulus_area_m2'], stroke_m=v['cylinder.stroke_m'],
+                end_stop_margin_m=v['cylinder.end_stop_margin_m'],
+                end_stop_stiffness_n_per_m=v['cylinder.end_stop_stiffness_n_per_m'],
+                end_stop_damping_n_s_per_m=v['cylinder.end_stop_damping_n_s_per_m'],
+                coulomb_friction_n=v['cylinder.coulomb_friction_n'],
+                viscous_friction_n_s_per_m=v['cylinder.viscous_friction_n_s_per_m'],
+                hose_loss_coefficient=v['hose.loss_coefficient_m4_per_s_sqrt_n'],
+                trapped_oil_volume_m3=v[f'actuators.{n}.trapped_oil_volume_m3'],
+                bulk_modulus_pa=v['hydraulics.bulk_modulus_pa'], valve=valve,
+                accumulator=acc if v[f'actuators.{n}.has_accumulator'] else None))
+        travel = actuators[0].travel_limit_m
+        if abs(v['rig.initial_position_m']) > travel:
+            raise ParamsError('rig.initial_position_m', f'outside the +/-{travel} m travel')
+        return cls(
+            name=v['robot.name'], control_period_s=v['timing.control_period_s'],
+            integration_substeps=v['timing.integration_substeps'],
+            supply_pressure_pa=v['hydraulics.supply_pressure_pa'],
+            return_pressure_pa=v['hydraulics.return_pressure_pa'],
+            actuators=tuple(actuators),
+            sensors=SensorParams(v['sensors.pot_volts_per_m'], v['sensors.pot_range_m'],
+                                 v['sensors.pressure_pa_per_v'], v['sensors.pressure_max_v'],
+                                 v['sensors.encoder_counts_per_rev']),
+            daq=DaqParams(v['daq.analog_in_channels'], v['daq.analog_out_channels'],
+                          v['daq.encoder_channels'], v['daq.converter_bits'],
+                          v['daq.converter_range_v'], v['daq.encoder_bits'],
+                          v['daq.position_channels'], v['daq.pressure_channels'],
+                          v['daq.valve_channels']),
+            rig=RigParams(v['robot.rig'], v['rig.load_mass_kg'], v['rig.gravity_m_s2'],
+                          v['rig.initial_position_m']),
+            source=source)
+
+
+def robot_keys(values: Mapping[str, Any]) -> set[str]:
+    """Names of all robot-schema keys for these values (for unknown-key checks)."""
+    return {s.name for s in robot_specs(values)}
+
+
+def split_values(values: Mapping[str, Any], prefixes: Sequence[str]) -> dict[str, Any]:
+    """The subset of ``values`` whose key starts with one of ``prefixes``."""
+    return {k: v for k, v in values.items() if any(k.startswith(p) for p in prefixes)}
+
+
+def load_robot(path: str | pathlib.Path, node_name: str = WILDCARD) -> RobotParams:
+    """Load the robot described by a params file (ignoring node-specific keys)."""
+    flat = node_params(path, node_name) if node_name != WILDCARD else \
+        load_params_file(path)[WILDCARD]
+    keys = robot_keys(flat)
+    return RobotParams.from_values({k: flat[k] for k in flat if k in keys or
+                                    k.split('.')[0] in _ROBOT_SECTIONS},
+                                   source=str(path))
+
+
+_ROBOT_SECTIONS = ('robot', 'timing', 'hydraulics', 'cylinder', 'valve', 'motor_controller',
+                   'hose', 'accumulator', 'actuators', 'sensors', 'daq', 'rig')
+
+
+def is_robot_key(key: str) -> bool:
+    """True when ``key`` belongs to the robot section of a params file."""
+    return key.split('.')[0] in _ROBOT_SECTIONS

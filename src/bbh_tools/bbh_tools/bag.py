@@ -1,0 +1,1039 @@
+"""Segmented, crash-tolerant rosbag2 recordings for bbh, and their reading and recovery.
+
+A *recording* is a directory holding
+
+* ``recording.yaml``: written when the writer starts (storage id, topics and
+  types, segment duration), so a reader knows what to expect even after a
+  crash, and updated when the writer closes;
+* ``seg_00000/``, ``seg_00001/``, ...: each a complete rosbag2 bag (version 9,
+  ``mcap`` or ``sqlite3`` storage) written with :class:`rosbags.rosbag2.Writer`.
+  A segment spans ``segment_duration_ns`` of *message* time (sim time in the
+  bbh graph);
+* ``.writer.lock``: ``flock``-ed by the live writer, so that :func:`recover`
+  never touches a recording that is still being written.
+
+rosbags writes ``metadata.yaml`` only when a bag is closed and, left alone,
+keeps up to 1 MiB of mcap data (or, for sqlite3, the whole bag as one open
+transaction) in memory.  :class:`SegmentedBagWriter` therefore hands data to
+the operating system every ``flush_interval_ns`` of wall time (mcap: closes
+the pending chunk and flushes the file; sqlite3: commits), so a ``kill -9``
+loses at most that last interval.  A crashed segment (one without
+``metadata.yaml``) is turned back into a proper bag by :func:`recover`.
+
+No rclpy here: this module is used by the recorder node and by offline tools.
+"""
+from __future__ import annotations
+
+import errno
+import fcntl
+import functools
+import io
+import os
+import pathlib
+import re
+import shutil
+import sqlite3
+import struct
+import time
+from dataclasses import dataclass
+from typing import Any, Iterable, Mapping, Sequence
+
+import yaml
+from mcap.exceptions import EndOfFile, InvalidMagic, McapError
+from mcap.records import Channel as McapChannel
+from mcap.records import Message as McapMessage
+from mcap.records import Schema as McapSchema
+from mcap.stream_reader import StreamReader
+from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.rosbag2.storage_mcap import McapWriter
+from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
+from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
+from rosbags.typesys.store import Typestore
+
+__all__ = [
+    'BagCorruptError', 'BagError', 'BagNotFoundError', 'BagTypeError', 'BagWriteError',
+    'RecordingInUseError', 'RecoveryReport', 'SegmentReport', 'SegmentedBagWriter',
+    'TopicNotFoundError', 'is_recording', 'read_recording', 'recover', 'segment_dirs',
+    'typestore_for_bbh',
+]
+
+BAG_VERSION = 9                         # rosbag2 metadata version written
+RECORDING_FILE = 'recording.yaml'
+LOCK_FILE = '.writer.lock'
+RECOVERY_DIR = '.recovering'            # scratch space of recover(), removed when done
+SEGMENT_PREFIX = 'seg_'
+SEGMENT_RE = re.compile(r'^seg_(\d{5,})$')
+STORAGE_IDS = ('mcap', 'sqlite3')
+_STORAGE_PLUGINS = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
+_STORAGE_SUFFIX = {'mcap': '.mcap', 'sqlite3': '.db3'}
+
+
+# --------------------------------------------------------------------------- errors
+
+class BagError(Exception):
+    """Base of every error raised by this module; the message names the path involved."""
+
+
+class BagNotFoundError(BagError):
+    """A bag, recording, segment or storage file does not exist."""
+
+
+class TopicNotFoundError(BagNotFoundError):
+    """A requested topic is not in the bag or recording."""
+
+
+class BagCorruptError(BagError):
+    """A bag or recording exists but cannot be read (bad metadata, storage or data)."""
+
+
+class BagTypeError(BagError):
+    """A message type is unknown or its definition cannot be found or parsed."""
+
+
+class BagWriteError(BagError):
+    """Writing a recording failed (misuse of the writer, or an I/O error)."""
+
+
+class RecordingInUseError(BagError):
+    """The recording is locked by a live writer process."""
+
+
+# --------------------------------------------------------------------------- types
+
+def _bbh_msg_dirs() -> list[pathlib.Path]:
+    """Candidate directories holding bbh_msgs' ``.msg`` files, best first."""
+    dirs: list[pathlib.Path] = []
+    try:
+        from ament_index_python.packages import (PackageNotFoundError,
+                                                 get_package_share_directory)
+        try:
+            dirs.append(pathlib.Path(get_package_share_directory('bbh_msgs')) / 'msg')
+        except (PackageNotFoundError, ValueError, LookupError):
+            pass
+    except ImportError:
+        pass
+    # Fallback: the source tree, <repo>/src/bbh_tools/bbh_tools/bag.py -> <repo>/src/bbh_msgs.
+    dirs.append(pathlib.Path(__file__).resolve().parents[2] / 'bbh_msgs' / 'msg')
+    return dirs
+
+
+@functools.lru_cache(maxsize=1)
+def _bbh_typesdict() -> tuple[tuple[str, Any], ...]:
+    """Parsed bbh_msgs definitions (cached: parsing is the slow part)."""
+    searched = _bbh_msg_dirs()
+    for directory in searched:
+        files = sorted(directory.glob('*.msg')) if directory.is_dir() else []
+        if not files:
+            continue
+        types: dict[str, Any] = {}
+        for path in files:
+            name = f'bbh_msgs/msg/{path.stem}'
+            try:
+                types.update(get_types_from_msg(path.read_text(encoding='utf-8'), name))
+            except Exception as exc:  # rosbags' parser raises assorted errors on bad input
+                raise BagTypeError(f'cannot parse message definition {str(path)!r}: '
+                                   f'{exc}') from exc
+        return tuple(types.items())
+    raise BagTypeError('bbh_msgs message definitions not found; searched '
+                       + ', '.join(repr(str(d)) for d in searched))
+
+
+def typestore_for_bbh() -> Typestore:
+    """A fresh rosbags typestore: ROS 2 Jazzy types plus every ``bbh_msgs/msg/*`` type.
+
+    The ``.msg`` files come from the installed ``bbh_msgs`` share directory
+    (ament index) when available, else from the source tree next to this file.
+
+    :raises BagTypeError: if the definitions cannot be found or parsed.
+    """
+    store = get_typestore(Stores.ROS2_JAZZY)
+    store.register(dict(_bbh_typesdict()))
+    return store
+
+
+def _types_from_definition(msgtype: str, encoding: str, text: str) -> dict[str, Any]:
+    """Parse a stored message definition (``ros2msg`` or ``ros2idl``) into a typesdict."""
+    if encoding in ('ros2msg', 'msg'):
+        return dict(get_types_from_msg(text, msgtype))
+    if encoding in ('ros2idl', 'idl'):
+        sep = '=' * 80 + '\n'
+        types: dict[str, Any] = {}
+        if text.startswith(f'{sep}IDL: '):
+            for part in text.split(sep)[1:]:
+                types.update(get_types_from_idl(part.split('\n', 1)[1]))
+        else:
+            types.update(get_types_from_idl(text))
+        return types
+    raise BagTypeError(f'message definition encoding {encoding!r} of {msgtype} is not supported')
+
+
+def _definition_and_hash(store: Typestore, msgtype: str) -> tuple[str, str]:
+    """``(ros2msg definition text, RIHS01 hash)`` of a type known to ``store``."""
+    if msgtype not in store.fielddefs:
+        raise BagTypeError(f'message type {msgtype!r} is not in the typestore '
+                           '(expected pkg/msg/Name of a Jazzy or bbh_msgs type)')
+    try:
+        msgdef, _ = store.generate_msgdef(msgtype, ros_version=2)
+        return msgdef, store.hash_rihs01(msgtype)
+    except Exception as exc:  # rosbags raises assorted errors for broken type trees
+        raise BagTypeError(f'cannot generate the definition of {msgtype!r}: {exc}') from exc
+
+
+# --------------------------------------------------------------------------- small helpers
+
+def _read_yaml(path: pathlib.Path) -> dict[str, Any]:
+    """Load a YAML mapping, turning every failure into a BagError naming ``path``."""
+    try:
+        doc = yaml.safe_load(path.read_text(encoding='utf-8'))
+    except FileNotFoundError:
+        raise BagNotFoundError(f'{str(path)!r} does not exist') from None
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise BagCorruptError(f'{str(path)!r} is not readable YAML: {exc}') from None
+    if not isinstance(doc, dict):
+        raise BagCorruptError(f'{str(path)!r} is not a YAML mapping')
+    return doc
+
+
+def _write_yaml_atomic(path: pathlib.Path, doc: Mapping[str, Any]) -> None:
+    """Write YAML through a temporary file and rename, so readers never see half a file."""
+    tmp = path.with_name(path.name + '.tmp')
+    tmp.write_text(yaml.safe_dump(dict(doc), sort_keys=False), encoding='utf-8')
+    os.replace(tmp, path)
+
+
+def segment_dirs(recording_dir: str | os.PathLike[str]) -> list[pathlib.Path]:
+    """The ``seg_NNNNN`` directories of a recording, in segment order."""
+    root = pathlib.Path(recording_dir)
+    try:
+        entries = list(root.iterdir())
+    except FileNotFoundError:
+        raise BagNotFoundError(f'recording {str(root)!r} does not exist') from None
+    except OSError as exc:
+        raise BagNotFoundError(f'recording {str(root)!r} is not readable: {exc}') from None
+    found = [(int(m.group(1)), p) for p in entries
+             if p.is_dir() and (m := SEGMENT_RE.match(p.name))]
+    return [p for _, p in sorted(found)]
+
+
+def is_recording(path: str | os.PathLike[str]) -> bool:
+    """True if ``path`` is a bbh recording directory (``recording.yaml`` or segments)."""
+    p = pathlib.Path(path)
+    return p.is_dir() and ((p / RECORDING_FILE).is_file() or bool(segment_dirs(p)))
+
+
+class _DirLock:
+    """Exclusive, non-blocking ``flock`` on a recording's lock file (released by the kernel
+    when the holder dies, so a crashed writer never leaves a stale lock)."""
+
+    def __init__(self, directory: pathlib.Path, create: bool = True):
+        self.path = directory / LOCK_FILE
+        self._fd: int | None = None
+        self._create = create
+
+    def acquire(self) -> bool:
+        """Take the lock; False if another open file holds it.  A read-only recording
+        without a lock file cannot have a live writer, so that counts as acquired."""
+        flags = os.O_RDWR | (os.O_CREAT if self._create else 0)
+        try:
+            fd = os.open(self.path, flags, 0o644)
+        except FileNotFoundError:
+            return True
+        except PermissionError:
+            try:
+                fd = os.open(self.path, os.O_RDONLY)
+            except FileNotFoundError:
+                return True
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            os.close(fd)
+            if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                return False
+            raise
+        self._fd = fd
+        return True
+
+    def write_owner(self) -> None:
+        """Record the holder's pid in the lock file (diagnostics only)."""
+        if self._fd is not None:
+            os.ftruncate(self._fd, 0)
+            os.pwrite(self._fd, f'{os.getpid()}\n'.encode(), 0)
+
+    def owner(self) -> str:
+        """The pid written by the holder, or '?'."""
+        try:
+            return self.path.read_text().strip() or '?'
+        except OSError:
+            return '?'
+
+    def release(self) -> None:
+        if self._fd is not None:
+            fcntl.flock(self._fd, fcntl.LOCK_UN)
+            os.close(self._fd)
+            self._fd = None
+
+
+# --------------------------------------------------------------------------- writer
+
+@dataclass
+class _OpenSegment:
+    """The segment currently being written."""
+
+    index: int
+    path: pathlib.Path
+    writer: Writer
+    connections: dict[str, Any]         # topic -> rosbags Connection
+    start_ns: int                       # message time of its first message [ns]
+    messages: int = 0
+
+
+class SegmentedBagWriter:
+    """Write a recording as consecutive rosbag2 bags of ``segment_duration_ns`` message time.
+
+    Data is passed to the OS every ``flush_interval_ns`` of wall time (checked
+    on each :meth:`write`; call :meth:`flush` from an idle loop to bound the
+    loss when messages stop), so killing the process loses at most about that
+    interval.  Durability against a power cut is not attempted (no fsync;
+    sqlite3 runs with ``synchronous=OFF``).
+
+    Use as a context manager or call :meth:`close`.
+    """
+
+    def __init__(self, out_dir: str | os.PathLike[str], storage_id: str = 'mcap',
+                 segment_duration_ns: int = 1_000_000_000,
+                 typestore: Typestore | None = None,
+                 flush_interval_ns: int = 10_000_000):
+        """Create the recording directory and ``recording.yaml``.
+
+        :param out_dir: recording directory; created if missing, must not
+            already hold a recording.
+        :param storage_id: ``'mcap'`` or ``'sqlite3'``.
+        :param segment_duration_ns: message-time span of one segment [ns], > 0.
+        :param typestore: types for message definitions; default
+            :func:`typestore_for_bbh`.
+        :param flush_interval_ns: wall-time interval between hand-overs of
+            buffered data to the OS [ns]; 0 flushes after every message.
+        :raises BagWriteError: bad argument, existing recording, or I/O error.
+        :raises RecordingInUseError: another live writer holds ``out_dir``.
+        """
+        if storage_id not in STORAGE_IDS:
+            raise BagWriteError(f'storage_id {storage_id!r} is not one of {", ".join(STORAGE_IDS)}')
+        if isinstance(segment_duration_ns, bool) or not isinstance(segment_duration_ns, int) \
+                or segment_duration_ns <= 0:
+            raise BagWriteError(f'segment_duration_ns must be a positive integer [ns], '
+                                f'got {segment_duration_ns!r}')
+        if isinstance(flush_interval_ns, bool) or not isinstance(flush_interval_ns, int) \
+                or flush_interval_ns < 0:
+            raise BagWriteError(f'flush_interval_ns must be a non-negative integer [ns], '
+                                f'got {flush_interval_ns!r}')
+        self.out_dir = pathlib.Path(out_dir)
+        self.storage_id = storage_id
+        self.segment_duration_ns = segment_duration_ns
+        self.flush_interval_ns = flush_interval_ns
+        self._store = typestore if typestore is not None else typestore_for_bbh()
+        self._topics: dict[str, str] = {}                    # topic -> msgtype
+        self._definitions: dict[str, tuple[str, str]] = {}   # msgtype -> (msgdef, rihs01)
+        self._segment: _OpenSegment | None = None
+        self._next_index = 0
+        self._closed_segments = 0
+        self._message_count = 0
+        self._next_flush_ns = 0
+        self._closed = False
+        self._started_ns = time.time_ns()
+        try:
+            self.out_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise BagWriteError(f'cannot create recording directory {str(self.out_dir)!r}: '
+                                f'{exc}') from None
+        self._lock = _DirLock(self.out_dir)
+        if not self._lock.acquire():
+            raise RecordingInUseError(f'recording {str(self.out_dir)!r} is being written by '
+                                      f'another process (pid {self._lock.owner()})')
+        try:
+            if (self.out_dir / RECORDING_FILE).exists() or segment_dirs(self.out_dir):
+                raise BagWriteError(f'{str(self.out_dir)!r} already holds a recording; '
+                                    'choose a new output directory')
+            self._lock.write_owner()
+            self._write_recording_file()
+        except BaseException:
+            self._lock.release()
+            raise
+
+    # ------------------------------------------------------------------ public API
+
+    @property
+    def message_count(self) -> int:
+        """Messages written so far, over all segments."""
+        return self._message_count
+
+    @property
+    def segment_count(self) -> int:
+        """Segments started so far (closed plus the open one)."""
+        return self._next_index
+
+    @property
+    def topics(self) -> dict[str, str]:
+        """``{topic: msgtype}`` of every added topic."""
+        return dict(self._topics)
+
+    def add_topic(self, topic: str, msgtype: str) -> None:
+        """Register ``topic`` with type ``msgtype`` (e.g. ``'bbh_msgs/msg/DaqSample'``).
+
+        Adding the same topic with the same type again does nothing.
+
+        :raises BagTypeError: the type is not in the typestore.
+        :raises BagWriteError: the topic exists with another type, or the writer is closed.
+        """
+        self._check_open()
+        if not isinstance(topic, str) or not topic.startswith('/'):
+            raise BagWriteError(f'topic must be an absolute name like /bbh/daq/sample, '
+                                f'got {topic!r}')
+        if topic in self._topics:
+            if self._topics[topic] != msgtype:
+                raise BagWriteError(f'topic {topic!r} already recorded as '
+                                    f'{self._topics[topic]}, not {msgtype}')
+            return
+        if msgtype not in self._definitions:
+            self._definitions[msgtype] = _definition_and_hash(self._store, msgtype)
+        self._topics[topic] = msgtype
+        if self._segment is not None:
+            self._add_connection(self._segment, topic)
+            self._flush_segment(self._segment)
+        self._write_recording_file()
+
+    def write(self, topic: str, timestamp_ns: int, raw_cdr_bytes: bytes | memoryview) -> None:
+        """Append one serialised (CDR) message stamped ``timestamp_ns`` [ns] of message time.
+
+        A new segment starts when the timestamp is at least one segment
+        duration after the current segment's first message (or that far
+        before it, e.g. after a sim reset).
+
+        :raises BagWriteError: unknown topic, negative timestamp, closed writer, I/O error.
+        """
+        seg = self._segment
+        if seg is None or not (seg.start_ns - self.segment_duration_ns < timestamp_ns
+                               < seg.start_ns + self.segment_duration_ns):
+            self._check_open()
+            if isinstance(timestamp_ns, bool) or not isinstance(timestamp_ns, int) \
+                    or timestamp_ns < 0:
+                raise BagWriteError(f'timestamp_ns must be a non-negative integer [ns], '
+                                    f'got {timestamp_ns!r}')
+            seg = self._roll(timestamp_ns)
+        conn = seg.connections.get(topic)
+        if conn is None:
+            self._check_open()
+            raise BagWriteError(f'topic {topic!r} was not added to recording '
+                                f'{str(self.out_dir)!r} (add_topic first)')
+        try:
+            seg.writer.write(conn, timestamp_ns, raw_cdr_bytes)
+        except (OSError, sqlite3.Error, TypeError, AttributeError, OverflowError) as exc:
+            # TypeError/AttributeError/OverflowError: a non-integer or negative stamp, or
+            # data that is not bytes, caught by rosbags' encoder.
+            raise BagWriteError(f'writing {topic} at {timestamp_ns!r} ns to '
+                                f'{str(seg.path)!r} failed: {exc}') from exc
+        seg.messages += 1
+        self._message_count += 1
+        if time.monotonic_ns() >= self._next_flush_ns:
+            self._flush_segment(seg)
+
+    def flush(self) -> None:
+        """Hand everything written so far to the OS (survives a kill -9 of this process)."""
+        if self._segment is not None:
+            self._flush_segment(self._segment)
+
+    def flush_if_due(self) -> None:
+        """:meth:`flush` if ``flush_interval_ns`` has passed since the last flush."""
+        if self._segment is not None and time.monotonic_ns() >= self._next_flush_ns:
+            self._flush_segment(self._segment)
+
+    def close(self) -> None:
+        """Close the open segment (writes its ``metadata.yaml``) and finish ``recording.yaml``.
+
+        Safe to call more than once.
+
+        :raises BagWriteError: closing the last segment failed.
+        """
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._close_segment()
+            self._write_recording_file()
+        except OSError as exc:
+            raise BagWriteError(f'finishing recording {str(self.out_dir)!r} failed: '
+                                f'{exc}') from exc
+        finally:
+            self._lock.release()
+
+    def __enter__(self) -> 'SegmentedBagWriter':
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ internals
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise BagWriteError(f'recording {str(self.out_dir)!r} is already closed')
+
+    def _write_recording_file(self) -> None:
+        """(Re)write ``recording.yaml``: what a reader should expect, even after a crash."""
+        doc = {'bbh_recording': {
+            'format_version': 1,
+            'storage_id': self.storage_id,
+            'segment_duration_ns': self.segment_duration_ns,
+            'flush_interval_ns': self.flush_interval_ns,
+            'segment_pattern': f'{SEGMENT_PREFIX}NNNNN',
+            'bag_version': BAG_VERSION,
+            'started_wall_time_ns': self._started_ns,
+            'writer_pid': os.getpid(),
+            'topics': [{'name': t, 'type': m} for t, m in self._topics.items()],
+            'closed': self._closed,
+            'segments': self._closed_segments if self._closed else None,
+            'message_count': self._message_count if self._closed else None,
+        }}
+        try:
+            _write_yaml_atomic(self.out_dir / RECORDING_FILE, doc)
+        except OSError as exc:
+            raise BagWriteError(f'cannot write {str(self.out_dir / RECORDING_FILE)!r}: '
+                                f'{exc}') from exc
+
+    def _add_connection(self, seg: _OpenSegment, topic: str) -> None:
+        msgtype = self._topics[topic]
+        msgdef, rihs01 = self._definitions[msgtype]
+        seg.connections[topic] = seg.writer.add_connection(topic, msgtype, msgdef=msgdef,
+                                                           rihs01=rihs01)
+
+    def _roll(self, timestamp_ns: int) -> _OpenSegment:
+        """Close the open segment and start the next one at ``timestamp_ns``."""
+        self._close_segment()
+        index = self._next_index
+        path = self.out_dir / f'{SEGMENT_PREFIX}{index:05d}'
+        writer = Writer(path, version=BAG_VERSION, storage_plugin=_STORAGE_PLUGINS[self.storage_id])
+        try:
+            writer.open()
+            storage = writer.storage
+            if isinstance(storage, McapWriter):
+                if not all(hasattr(storage, a) for a in ('close_chunk', 'chunk', 'bio')):
+                    raise BagWriteError('this rosbags version changed McapWriter internals '
+                                        '(close_chunk/chunk/bio): crash-safe flushing is '
+                                        'unavailable')
+            elif isinstance(storage, Sqlite3Writer):
+                # Committing every flush must be cheap: no fsync (a killed process loses
+                # nothing the OS already has; a power cut is not covered).
+                storage.conn.execute('PRAGMA synchronous=OFF')
+            seg = _OpenSegment(index, path, writer, {}, timestamp_ns)
+            for topic in self._topics:
+                self._add_connection(seg, topic)
+        except BagError:
+            writer.abort()
+            raise
+        except Exception as exc:  # rosbags WriterError, OSError, sqlite3.Error
+            writer.abort()
+            raise BagWriteError(f'cannot start segment {str(path)!r}: {exc}') from exc
+        self._next_index += 1
+        self._segment = seg
+        self._flush_segment(seg)    # schemas and channels reach the disk before any message
+        return seg
+
+    def _flush_segment(self, seg: _OpenSegment) -> None:
+        storage = seg.writer.storage
+        try:
+            if isinstance(storage, McapWriter):
+                if storage.chunk.bio.tell():
+                    storage.close_chunk()
+                storage.bio.flush()
+            elif isinstance(storage, Sqlite3Writer):
+                storage.conn.commit()
+        except (OSError, sqlite3.Error) as exc:
+            raise BagWriteError(f'flushing {str(seg.path)!r} failed: {exc}') from exc
+        self._next_flush_ns = time.monotonic_ns() + self.flush_interval_ns
+
+    def _close_segment(self) -> None:
+        seg, self._segment = self._segment, None
+        if seg is None:
+            return
+        try:
+            seg.writer.close()
+        except Exception as exc:  # rosbags WriterError, OSError, sqlite3.Error
+            raise BagWriteError(f'closing segment {str(seg.path)!r} failed: {exc}') from exc
+        self._closed_segments += 1
+
+
+# --------------------------------------------------------------------------- recovery
+
+@dataclass(frozen=True)
+class SegmentReport:
+    """Outcome of :func:`recover` for one segment.
+
+    ``status`` is ``'intact'`` (had metadata.yaml, untouched) or ``'repaired'``
+    (crashed and rewritten).  ``messages`` counts the messages in the
+    segment afterwards; ``recovered_messages`` those salvaged from a crashed
+    one; ``discarded_bytes`` the unreadable tail of a crashed mcap file.
+    """
+
+    name: str
+    path: pathlib.Path
+    status: str
+    storage_id: str
+    messages: int
+    recovered_messages: int = 0
+    discarded_bytes: int = 0
+    note: str = ''
+
+
+@dataclass(frozen=True)
+class RecoveryReport:
+    """Outcome of :func:`recover` for a whole recording."""
+
+    recording: pathlib.Path
+    segments: tuple[SegmentReport, ...]
+
+    @property
+    def segments_repaired(self) -> int:
+        """Number of crashed segments rewritten by this call."""
+        return sum(1 for s in self.segments if s.status == 'repaired')
+
+    @property
+    def messages_recovered(self) -> int:
+        """Messages salvaged from crashed segments by this call."""
+        return sum(s.recovered_messages for s in self.segments)
+
+    @property
+    def message_count(self) -> int:
+        """Messages in the whole recording after recovery."""
+        return sum(s.messages for s in self.segments)
+
+    def summary(self) -> str:
+        """One line per segment plus a total, for logs and CLIs."""
+        lines = [f'{s.name}: {s.status}, {s.messages} messages'
+                 + (f' ({s.recovered_messages} recovered, {s.discarded_bytes} bytes discarded)'
+                    if s.status == 'repaired' else '')
+                 + (f'; {s.note}' if s.note else '') for s in self.segments]
+        lines.append(f'{self.recording}: {len(self.segments)} segments, '
+                     f'{self.segments_repaired} repaired, {self.messages_recovered} messages '
+                     f'recovered, {self.message_count} in total')
+        return '\n'.join(lines)
+
+
+@dataclass
+class _Salvage:
+    """What could be read back from a crashed segment."""
+
+    connections: list[tuple[str, str, str, str]]    # (topic, msgtype, encoding, definition)
+    messages: list[tuple[str, int, bytes]]          # (topic, timestamp_ns, data)
+    discarded_bytes: int = 0
+    note: str = ''
+
+
+class _ExactReader:
+    """File wrapper for mcap's StreamReader: a read that cannot be satisfied in full raises
+    EndOfFile instead of returning a short buffer, so a truncated record is never parsed."""
+
+    def __init__(self, fh: io.BufferedReader, size: int):
+        self._fh = fh
+        self._size = size
+        self.pos = 0
+
+    def read(self, n: int = -1) -> bytes:
+        if n < 0:
+            n = self._size - self.pos
+        if self.pos + n > self._size:
+            raise EndOfFile()
+        data = self._fh.read(n)
+        if len(data) != n:
+            raise EndOfFile()
+        self.pos += n
+        return data
+
+
+def _salvage_mcap(path: pathlib.Path) -> _Salvage:
+    """Stream a partial mcap file up to its last complete record."""
+    size = path.stat().st_size
+    salvage = _Salvage([], [])
+    schemas: dict[int, McapSchema] = {}
+    channels: dict[int, str] = {}       # channel id -> topic
+    good_pos = 0
+    with path.open('rb') as fh:
+        src = _ExactReader(fh, size)
+        reader = StreamReader(src, skip_magic=False, emit_chunks=False, validate_crcs=True,
+                              record_size_limit=None)
+        records = reader.records
+        try:
+            while True:
+                try:
+                    record = next(records)
+                except StopIteration:
+                    break
+                if isinstance(record, McapSchema):
+                    schemas[record.id] = record
+                elif isinstance(record, McapChannel):
+                    schema = schemas.get(record.schema_id)
+                    if schema is None:
+                        raise BagCorruptError(f'channel {record.topic!r} refers to unknown '
+                                              f'schema {record.schema_id}')
+                    if record.id not in channels:
+                        channels[record.id] = record.topic
+                        salvage.connections.append((record.topic, schema.name, schema.encoding,
+                                                    schema.data.decode('utf-8')))
+                elif isinstance(record, McapMessage):
+                    topic = channels.get(record.channel_id)
+                    if topic is None:
+                        raise BagCorruptError(f'message on unknown channel {record.channel_id}')
+                    salvage.messages.append((topic, record.log_time, bytes(record.data)))
+                good_pos = src.pos
+        except InvalidMagic:
+            if good_pos == 0 and src.pos <= 8:
+                raise BagCorruptError(f'{str(path)!r} is not an mcap file (bad magic)') from None
+        except EndOfFile:
+            salvage.note = 'file ends inside a record (crash)' if src.pos < size else ''
+        except (BagCorruptError, McapError, struct.error, ValueError, UnicodeDecodeError,
+                MemoryError) as exc:
+            if good_pos == 0:
+                raise BagCorruptError(f'{str(path)!r} is not a readable mcap file: '
+                                      f'{exc}') from None
+            salvage.note = f'stopped at unreadable data: {exc}'
+    salvage.discarded_bytes = max(0, size - good_pos) if salvage.note else 0
+    return salvage
+
+
+def _salvage_sqlite3(path: pathlib.Path) -> _Salvage:
+    """Read every committed row of a partial rosbag2 sqlite3 file (a hot journal from the
+    crash is rolled back by SQLite on open)."""
+    salvage = _Salvage([], [])
+    try:
+        conn = sqlite3.connect(path)
+    except sqlite3.Error as exc:
+        raise BagCorruptError(f'cannot open {str(path)!r}: {exc}') from None
+    try:
+        tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+        if 'topics' not in tables or 'messages' not in tables:
+            salvage.note = 'no tables committed before the crash'
+            return salvage
+        defs: dict[str, tuple[str, str]] = {}
+        if 'message_definitions' in tables:
+            for msgtype, encoding, text in conn.execute(
+                    'SELECT topic_type, encoding, encoded_message_definition '
+                    'FROM message_definitions'):
+                defs[msgtype] = (encoding, text)
+        topics: dict[int, str] = {}
+        for tid, name, msgtype in conn.execute('SELECT id, name, type FROM topics ORDER BY id'):
+            topics[tid] = name
+            encoding, text = defs.get(msgtype, ('', ''))
+            salvage.connections.append((name, msgtype, encoding, text))
+        for tid, ts, data in conn.execute(
+                'SELECT topic_id, timestamp, data FROM messages ORDER BY id'):
+            if tid not in topics:
+                raise BagCorruptError(f'{str(path)!r}: message on unknown topic id {tid}')
+            salvage.messages.append((topics[tid], int(ts), bytes(data)))
+    except sqlite3.Error as exc:
+        raise BagCorruptError(f'{str(path)!r} is not a readable rosbag2 sqlite3 file: '
+                              f'{exc}') from None
+    finally:
+        conn.close()
+    return salvage
+
+
+def _expected_topics(recording: pathlib.Path) -> list[tuple[str, str]]:
+    """``[(topic, msgtype)]`` promised by ``recording.yaml`` (empty if it is absent)."""
+    path = recording / RECORDING_FILE
+    if not path.exists():
+        return []
+    doc = _read_yaml(path).get('bbh_recording')
+    try:
+        return [(str(t['name']), str(t['type'])) for t in (doc or {}).get('topics') or []]
+    except (TypeError, KeyError, AttributeError):
+        raise BagCorruptError(f'{str(path)!r}: malformed topics list') from None
+
+
+def _recording_storage_id(recording: pathlib.Path) -> str | None:
+    path = recording / RECORDING_FILE
+    if not path.exists():
+        return None
+    sid = (_read_yaml(path).get('bbh_recording') or {}).get('storage_id')
+    return sid if sid in STORAGE_IDS else None
+
+
+def _crashed_storage(seg: pathlib.Path, recording: pathlib.Path) -> tuple[str, pathlib.Path | None]:
+    """``(storage_id, storage file or None)`` of a segment without metadata.yaml."""
+    for sid, suffix in _STORAGE_SUFFIX.items():
+        candidate = seg / f'{seg.name}{suffix}'
+        if candidate.is_file():
+            return sid, candidate
+    return _recording_storage_id(recording) or 'mcap', None
+
+
+def _rewrite_segment(tmp: pathlib.Path, storage_id: str, salvage: _Salvage,
+                     fallback_topics: Sequence[tuple[str, str]], base: Typestore) -> None:
+    """Write salvaged messages as a proper rosbag2 bag at ``tmp``."""
+    conns = list(salvage.connections)
+    seen = {c[0] for c in conns}
+    for topic, msgtype in fallback_topics:
+        if topic not in seen:   # crashed before the channel reached the disk
+            conns.append((topic, msgtype, '', ''))
+            seen.add(topic)
+    writer = Writer(tmp, version=BAG_VERSION, storage_plugin=_STORAGE_PLUGINS[storage_id])
+    try:
+        writer.open()
+        by_topic: dict[str, Any] = {}
+        for topic, msgtype, encoding, text in conns:
+            if text:
+                store = get_typestore(Stores.EMPTY)
+                try:
+                    store.register(_types_from_definition(msgtype, encoding, text))
+                except BagTypeError:
+                    raise
+                except Exception as exc:  # parser errors
+                    raise BagCorruptError(f'stored definition of {msgtype} on {topic} cannot '
+                                          f'be parsed: {exc}') from exc
+                by_topic[topic] = writer.add_connection(
+                    topic, msgtype, msgdef=text, rihs01=store.hash_rihs01(msgtype))
+            else:
+                msgdef, rihs01 = _definition_and_hash(base, msgtype)
+                by_topic[topic] = writer.add_connection(topic, msgtype, msgdef=msgdef,
+                                                        rihs01=rihs01)
+        for topic, ts, data in salvage.messages:
+            writer.write(by_topic[topic], ts, data)
+        writer.close()
+    except BaseException:
+        writer.abort()
+        raise
+
+
+def _bag_message_count(bag: pathlib.Path) -> int:
+    """Total message count from a bag's metadata.yaml."""
+    info = _read_yaml(bag / 'metadata.yaml').get('rosbag2_bagfile_information')
+    try:
+        return int(info['message_count'])
+    except (TypeError, KeyError, ValueError):
+        raise BagCorruptError(f'{str(bag / "metadata.yaml")!r} has no message_count') from None
+
+
+def _finish_interrupted_recovery(scratch: pathlib.Path, recording: pathlib.Path) -> None:
+    """Undo or complete a recover() that was itself interrupted, then clear its scratch dir."""
+    if not scratch.is_dir():
+        return
+    for backup in scratch.glob('*.crashed'):
+        seg = recording / backup.name[:-len('.crashed')]
+        if seg.exists():
+            shutil.rmtree(backup)       # the swap completed; the backup is stale
+        else:
+            os.replace(backup, seg)     # the swap did not complete; restore the original
+    shutil.rmtree(scratch)
+
+
+def recover(recording_dir: str | os.PathLike[str]) -> RecoveryReport:
+    """Turn every crashed segment (no ``metadata.yaml``) of a recording into a proper bag.
+
+    mcap segments are streamed up to their last complete record; sqlite3
+    segments keep every committed row.  The rewritten bag replaces the crashed
+    one only once it is complete and opens with rosbags' Reader.  Intact
+    segments are not touched, so calling this again changes nothing.
+
+    :raises BagNotFoundError: ``recording_dir`` is missing or not a recording.
+    :raises RecordingInUseError: a live writer holds the recording.
+    :raises BagCorruptError: a crashed segment cannot be read at all.
+    """
+    root = pathlib.Path(recording_dir)
+    if not root.is_dir():
+        raise BagNotFoundError(f'recording {str(root)!r} does not exist')
+    if not is_recording(root):
+        raise BagNotFoundError(f'{str(root)!r} is not a bbh recording (no {RECORDING_FILE} '
+                               f'and no {SEGMENT_PREFIX}NNNNN directories)')
+    crashed_any = any(not (s / 'metadata.yaml').exists() for s in segment_dirs(root))
+    lock = _DirLock(root, create=crashed_any or (root / RECOVERY_DIR).exists())
+    if not lock.acquire():
+        raise RecordingInUseError(f'recording {str(root)!r} is still being written '
+                                  f'(pid {lock.owner()}); stop the writer before recovering')
+    try:
+        scratch = root / RECOVERY_DIR
+        _finish_interrupted_recovery(scratch, root)
+        reports: list[SegmentReport] = []
+        fallback: list[tuple[str, str]] | None = None
+        base: Typestore | None = None
+        for seg in segment_dirs(root):
+            if (seg / 'metadata.yaml').exists():
+                info = _read_yaml(seg / 'metadata.yaml').get('rosbag2_bagfile_information')
+                sid = str((info or {}).get('storage_identifier', '?'))
+                reports.append(SegmentReport(seg.name, seg, 'intact', sid,
+                                             _bag_message_count(seg)))
+                continue
+            storage_id, storage_file = _crashed_storage(seg, root)
+            if storage_file is None:
+                salvage = _Salvage([], [], note='no storage file was created before the crash')
+            elif storage_id == 'mcap':
+                salvage = _salvage_mcap(storage_file)
+            else:
+                salvage = _salvage_sqlite3(storage_file)
+            if fallback is None:
+                fallback = _expected_topics(root)
+            if base is None:
+                base = typestore_for_bbh()
+            scratch.mkdir(exist_ok=True)
+            tmp = scratch / seg.name
+            try:
+                _rewrite_segment(tmp, storage_id, salvage, fallback, base)
+                count = _verify_bag(tmp)
+            except BagError:
+                raise
+            except Exception as exc:  # rosbags WriterError, OSError
+                raise BagCorruptError(f'rewriting crashed segment {str(seg)!r} failed: '
+                                      f'{exc}') from exc
+            backup = scratch / f'{seg.name}.crashed'
+            os.replace(seg, backup)
+            os.replace(tmp, seg)
+            shutil.rmtree(backup)
+            reports.append(SegmentReport(seg.name, seg, 'repaired', storage_id, count,
+                                         recovered_messages=len(salvage.messages),
+                                         discarded_bytes=salvage.discarded_bytes,
+                                         note=salvage.note))
+        if scratch.exists():
+            shutil.rmtree(scratch)
+        return RecoveryReport(root, tuple(reports))
+    finally:
+        lock.release()
+
+
+def _verify_bag(bag: pathlib.Path) -> int:
+    """Open ``bag`` with rosbags' Reader, iterate every message; return the count."""
+    try:
+        with Reader(bag) as reader:
+            return sum(1 for _ in reader.messages())
+    except Exception as exc:  # rosbags raises assorted errors on a bad bag
+        raise BagCorruptError(f'rewritten bag {str(bag)!r} does not read back: {exc}') from exc
+
+
+# --------------------------------------------------------------------------- reading
+
+class _Decoder:
+    """Deserialise CDR with the bag's own definitions, reusing typestores by definition."""
+
+    def __init__(self) -> None:
+        self._base: Typestore | None = None
+        self._stores: dict[tuple[str, str, str], Typestore] = {}
+
+    def _base_store(self) -> Typestore:
+        if self._base is None:
+            self._base = typestore_for_bbh()
+        return self._base
+
+    def store_for(self, conn: Any, bag: pathlib.Path) -> Typestore:
+        """The typestore that decodes ``conn`` (a rosbags Connection)."""
+        msgtype: str = conn.msgtype
+        digest: str = conn.digest or ''
+        text: str = getattr(conn.msgdef, 'data', '') or ''
+        key = (msgtype, digest, text)
+        store = self._stores.get(key)
+        if store is not None:
+            return store
+        base = self._base_store()
+        if msgtype in base.fielddefs and (not digest or base.hash_rihs01(msgtype) == digest):
+            store = base
+        elif text:
+            fmt = getattr(conn.msgdef.format, 'name', 'MSG')
+            store = get_typestore(Stores.EMPTY)
+            try:
+                store.register(_types_from_definition(
+                    msgtype, 'ros2idl' if fmt == 'IDL' else 'ros2msg', text))
+            except BagTypeError:
+                raise
+            except Exception as exc:  # parser errors
+                raise BagTypeError(f'{str(bag)!r}: definition of {msgtype} on '
+                                   f'{conn.topic} cannot be parsed: {exc}') from exc
+        else:
+            raise BagTypeError(f'{str(bag)!r}: topic {conn.topic} has type {msgtype} with '
+                               'no stored definition and no matching known type')
+        self._stores[key] = store
+        return store
+
+
+def _read_bag(bag: pathlib.Path, topics: set[str] | None, decoder: _Decoder,
+              out: dict[str, list[tuple[int, object]]]) -> None:
+    """Append the (timestamp, message) pairs of one bag to ``out`` (topic-keyed)."""
+    if not bag.is_dir():
+        raise BagNotFoundError(f'bag {str(bag)!r} does not exist')
+    if not (bag / 'metadata.yaml').is_file():
+        raise BagCorruptError(f'bag {str(bag)!r} has no metadata.yaml (crashed or not a '
+                              'rosbag2 bag; run recover() on its recording)')
+    current = ''
+    try:
+        with Reader(bag) as reader:
+            conns = [c for c in reader.connections if topics is None or c.topic in topics]
+            for c in conns:
+                out.setdefault(c.topic, [])
+            if not conns:
+                return      # an empty filter would make rosbags return every message
+            stores = {c.id: decoder.store_for(c, bag) for c in conns}
+            for conn, ts, raw in reader.messages(connections=conns):
+                current = conn.topic
+                msg = stores[conn.id].deserialize_cdr(raw, conn.msgtype)
+                out[conn.topic].append((ts, msg))
+    except BagError:
+        raise
+    except Exception as exc:  # rosbags/mcap/sqlite raise assorted errors on corrupt input
+        where = f' (topic {current})' if current else ''
+        raise BagCorruptError(f'bag {str(bag)!r} is corrupt or unreadable{where}: '
+                              f'{type(exc).__name__}: {exc}') from exc
+
+
+def read_recording(path: str | os.PathLike[str], topics: Iterable[str] | None = None,
+                   recover_crashed: bool = True) -> dict[str, list[tuple[int, object]]]:
+    """Read a recording (or one ordinary rosbag2 bag directory) into memory.
+
+    :param path: recording directory, or a bag directory with ``metadata.yaml``.
+    :param topics: topic names to return; default all.
+    :param recover_crashed: run :func:`recover` first.  If False, crashed
+        segments raise :class:`BagCorruptError`, except the segment a live
+        writer is still filling, which is skipped.
+    :returns: ``{topic: [(timestamp_ns, message), ...]}`` sorted by timestamp
+        [ns]; every recorded (or requested) topic is a key, possibly with an
+        empty list.  Messages are rosbags message objects.
+    :raises BagNotFoundError: missing path; :class:`TopicNotFoundError` for a
+        requested topic that is not recorded.
+    :raises BagCorruptError: unreadable metadata, storage or message data.
+    :raises RecordingInUseError: ``recover_crashed`` on a recording still being written.
+    """
+    root = pathlib.Path(path)
+    wanted = None if topics is None else set(topics)
+    if not root.exists():
+        raise BagNotFoundError(f'bag or recording {str(root)!r} does not exist')
+    if not root.is_dir():
+        raise BagNotFoundError(f'{str(root)!r} is not a directory (expected a rosbag2 bag '
+                               'directory or a bbh recording directory)')
+    out: dict[str, list[tuple[int, object]]] = {}
+    decoder = _Decoder()
+    if (root / 'metadata.yaml').exists():
+        bags = [root]
+    elif is_recording(root):
+        if recover_crashed:
+            recover(root)
+        for topic, _ in _expected_topics(root):
+            if wanted is None or topic in wanted:
+                out.setdefault(topic, [])
+        bags = segment_dirs(root)
+        crashed = [s for s in bags if not (s / 'metadata.yaml').exists()]
+        if crashed:
+            lock = _DirLock(root, create=False)
+            live = not lock.acquire()
+            lock.release()
+            if not live:
+                raise BagCorruptError(
+                    f'recording {str(root)!r} has crashed segments without metadata.yaml '
+                    f'({", ".join(s.name for s in crashed)}); run recover() or pass '
+                    'recover_crashed=True')
+            bags = [s for s in bags if s not in crashed]
+    else:
+        raise BagNotFoundError(f'{str(root)!r} is neither a rosbag2 bag (no metadata.yaml) '
+                               f'nor a bbh recording (no {RECORDING_FILE}, no '
+                               f'{SEGMENT_PREFIX}NNNNN directories)')
+    for bag in bags:
+        _read_bag(bag, wanted, decoder, out)
+    if wanted is not None:
+        missing = sorted(wanted - set(out))
+        if missing:
+            raise TopicNotFoundError(f'{str(root)!r} has no topic {", ".join(missing)} '
+                                     f'(recorded: {", ".join(sorted(out)) or "none"})')
+    for msgs in out.values():
+        msgs.sort(key=lambda pair: pair[0])
+    return out

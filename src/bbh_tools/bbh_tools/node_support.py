@@ -1,0 +1,143 @@
+"""Shared start-up support for every bbh node: loopback guard, parameter schema, spin loop.
+
+This is the only ROS-side code shared between the node packages.  It holds no
+physics.  Every node's ``main()`` calls :func:`require_localhost_discovery`
+before ``rclpy.init`` and declares its parameters through
+:func:`declare_schema`, so that one declared, validated schema exists per node
+and unknown keys in a params file are rejected by name.
+"""
+from __future__ import annotations
+
+import os
+import sys
+from typing import Any, Iterable
+
+from bbh_core.params import ParamSpec, ParamsError
+
+REQUIRED_DISCOVERY_RANGE = 'LOCALHOST'
+
+
+class LoopbackRequiredError(RuntimeError):
+    """ROS_AUTOMATIC_DISCOVERY_RANGE is not LOCALHOST: DDS could leave the machine."""
+
+
+def require_localhost_discovery(environ: dict[str, str] | None = None) -> None:
+    """Refuse to start unless DDS discovery is confined to loopback.
+
+    :raises LoopbackRequiredError: naming the offending value.
+    """
+    env = os.environ if environ is None else environ
+    value = env.get('ROS_AUTOMATIC_DISCOVERY_RANGE')
+    if value != REQUIRED_DISCOVERY_RANGE:
+        raise LoopbackRequiredError(
+            f'ROS_AUTOMATIC_DISCOVERY_RANGE={value!r}: bbh nodes only run with '
+            f'ROS_AUTOMATIC_DISCOVERY_RANGE={REQUIRED_DISCOVERY_RANGE} so that DDS traffic '
+            'never leaves loopback (export it, or start through ./bbh)')
+
+
+def _ros_type(spec: ParamSpec):
+    from rcl_interfaces.msg import ParameterType
+    return {
+        'float': ParameterType.PARAMETER_DOUBLE,
+        'int': ParameterType.PARAMETER_INTEGER,
+        'bool': ParameterType.PARAMETER_BOOL,
+        'str': ParameterType.PARAMETER_STRING,
+        'float[]': ParameterType.PARAMETER_DOUBLE_ARRAY,
+        'int[]': ParameterType.PARAMETER_INTEGER_ARRAY,
+        'str[]': ParameterType.PARAMETER_STRING_ARRAY,
+        'bool[]': ParameterType.PARAMETER_BOOL_ARRAY,
+    }[spec.kind]
+
+
+def declare_schema(node, specs: Iterable[ParamSpec]) -> dict[str, Any]:
+    """Declare every parameter in ``specs`` with a descriptor and return their values.
+
+    Parameters without a default must come from the params file.  Values are
+    returned as plain Python objects keyed by parameter name; validation of
+    ranges and cross-field rules is done by the bbh_core schema that produced
+    the specs.
+
+    :raises ParamsError: naming a missing or wrongly typed key.
+    """
+    from rcl_interfaces.msg import ParameterDescriptor
+    from rclpy.exceptions import (InvalidParameterTypeException,
+                                  ParameterUninitializedException)
+    from rclpy.parameter import Parameter
+
+    values: dict[str, Any] = {}
+    for spec in specs:
+        descriptor = ParameterDescriptor(
+            name=spec.name, type=_ros_type(spec), description=spec.description,
+            read_only=spec.read_only)
+        try:
+            if spec.default is None:
+                param = node.declare_parameter(spec.name, Parameter.Type(_ros_type(spec)),
+                                               descriptor)
+            else:
+                param = node.declare_parameter(spec.name, spec.default, descriptor)
+            value = param.value
+        except InvalidParameterTypeException as exc:
+            raise ParamsError(spec.name, f'wrong type: {exc}') from None
+        except ParameterUninitializedException:
+            raise ParamsError(spec.name, 'missing from the params file') from None
+        if value is None:
+            raise ParamsError(spec.name, 'missing from the params file')
+        if isinstance(value, (list, tuple)) or type(value).__name__ == 'array':
+            value = list(value)
+        values[spec.name] = value
+    return values
+
+
+def reject_unknown_overrides(node, allowed: Iterable[str]) -> None:
+    """Fail if the params file sets a key this node does not declare.
+
+    :raises ParamsError: naming the first unknown key (all are listed).
+    """
+    allowed_set = set(allowed) | {'use_sim_time', 'start_type_description_service'}
+    unknown = sorted(set(node._parameter_overrides) - allowed_set)
+    if unknown:
+        raise ParamsError(unknown[0], 'unknown parameter for node '
+                          f'{node.get_name()!r} (unknown keys: {", ".join(unknown)})')
+
+
+def fatal(message: str, code: int = 2) -> None:
+    """Print a start-up error the way every bbh node does, and exit non-zero."""
+    print(f'[bbh] error: {message}', file=sys.stderr, flush=True)
+    sys.exit(code)
+
+
+def declare_robot(node):
+    """Declare the robot schema (the ``/**`` section of the params file) and build it.
+
+    :returns: ``(RobotParams, robot_keys)``.
+    :raises ParamsError: naming the offending key.
+    """
+    from bbh_core.params import RobotParams, robot_specs
+
+    values = declare_schema(node, robot_specs({}))
+    declared = set(values)
+    extra = [s for s in robot_specs(values) if s.name not in declared]
+    values.update(declare_schema(node, extra))
+    return RobotParams.from_values(values, source='ros parameters'), set(values)
+
+
+def stamp_from_ns(time_ns: int):
+    """builtin_interfaces/Time for an integer nanosecond time."""
+    from builtin_interfaces.msg import Time
+    return Time(sec=time_ns // 1_000_000_000, nanosec=time_ns % 1_000_000_000)
+
+
+def lockstep_qos(depth: int = 10):
+    """Reliable, volatile, keep-last QoS used on every lock-step topic."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy, DurabilityPolicy
+    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                      history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
+
+
+# Topic names of the graph, in one place.
+TOPIC_DAQ_SAMPLE = '/bbh/daq/sample'
+TOPIC_DAQ_COMMAND = '/bbh/daq/command'
+TOPIC_PLANT_STATE = '/bbh/sim/plant_state'
+TOPIC_HW_STATE = '/bbh/hw/state'
+TOPIC_VALVE_COMMAND = '/bbh/control/valve_command'
+TOPIC_REFERENCE = '/bbh/control/reference'

@@ -1,0 +1,227 @@
+"""bbh_recorder: record topics, as raw CDR, into a segmented crash-tolerant recording.
+
+The rosbag2 recorder is not available here (../shared/ENVIRONMENT.md), so this
+node stands in for ``ros2 bag record``.  Every listed topic is subscribed with
+``raw=True``: rclpy hands over the serialised bytes and they go straight into
+:class:`bbh_tools.bag.SegmentedBagWriter`, with no deserialisation.
+
+Each message is stamped with the node clock at reception (``/clock`` time when
+``use_sim_time`` is true; wall time while no clock has arrived yet).
+
+Parameters (node section ``bbh_recorder``):
+
+``topics``              str[]  ``"topic:pkg/msg/Type"`` entries to record (required)
+``output_dir``          str    recording directory, must not hold a recording (required)
+``storage_id``          str    ``mcap`` (default) or ``sqlite3``
+``segment_duration_s``  float  message time per segment [s], default 1.0
+``qos_depth``           int    reliable keep-last depth per subscription, default 1000
+``flush_interval_s``    float  wall time between hand-overs to the OS [s], default 0.01;
+                               bounds what a kill -9 loses
+
+SIGINT and SIGTERM stop the spin loop between callbacks, so the open segment
+is always closed with its ``metadata.yaml``.
+"""
+from __future__ import annotations
+
+import importlib
+import re
+import signal
+import time
+from types import FrameType
+from typing import Any, Callable
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+from bbh_core.params import ParamSpec, ParamsError, is_robot_key, validate
+from bbh_tools.bag import STORAGE_IDS, BagError, SegmentedBagWriter, typestore_for_bbh
+from bbh_tools.node_support import (LoopbackRequiredError, declare_schema, fatal,
+                                    reject_unknown_overrides, require_localhost_discovery)
+
+NODE_NAME = 'bbh_recorder'
+SPIN_TIMEOUT_S = 0.02       # idle wake-up: bounds signal latency and the idle flush delay
+_TYPE_RE = re.compile(r'^[A-Za-z][A-Za-z0-9_]*/msg/[A-Za-z][A-Za-z0-9_]*$')
+
+RECORDER_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec('topics', 'str[]', 'topics to record, each "topic_name:pkg/msg/Type", e.g. '
+              '"/bbh/daq/sample:bbh_msgs/msg/DaqSample"'),
+    ParamSpec('output_dir', 'str', 'recording directory (created; must not hold a recording)'),
+    ParamSpec('storage_id', 'str', 'rosbag2 storage of each segment', default='mcap',
+              choices=STORAGE_IDS),
+    ParamSpec('segment_duration_s', 'float', 'message (sim) time per bag segment [s]',
+              default=1.0, minimum=0.0, exclusive_minimum=True),
+    ParamSpec('qos_depth', 'int', 'keep-last depth of each reliable subscription [messages]',
+              default=1000, minimum=1),
+    ParamSpec('flush_interval_s', 'float',
+              'wall time between hand-overs of buffered data to the OS [s]; a kill -9 '
+              'loses at most about this much', default=0.01, minimum=0.0),
+)
+
+
+def parse_topic_specs(entries: list[str]) -> list[tuple[str, str]]:
+    """Split ``"topic:pkg/msg/Type"`` entries into ``(topic, msgtype)`` pairs.
+
+    :raises ParamsError: naming ``topics`` and the bad entry.
+    """
+    if not entries:
+        raise ParamsError('topics', 'must list at least one "topic:pkg/msg/Type"')
+    pairs: list[tuple[str, str]] = []
+    seen: set[str] = set()
+    for i, entry in enumerate(entries):
+        topic, sep, msgtype = entry.rpartition(':')
+        topic, msgtype = topic.strip(), msgtype.strip()
+        if not sep or not topic or not _TYPE_RE.match(msgtype):
+            raise ParamsError(f'topics[{i}]', f'{entry!r} is not "topic_name:pkg/msg/Type"')
+        if topic in seen:
+            raise ParamsError(f'topics[{i}]', f'topic {topic!r} is listed twice')
+        seen.add(topic)
+        pairs.append((topic, msgtype))
+    return pairs
+
+
+def _message_class(msgtype: str, key: str) -> type:
+    """Import the rclpy message class for ``pkg/msg/Type``."""
+    pkg, _, name = msgtype.split('/')
+    try:
+        return getattr(importlib.import_module(f'{pkg}.msg'), name)
+    except (ImportError, AttributeError):
+        raise ParamsError(key, f'message type {msgtype} cannot be imported (is {pkg} built '
+                               'and sourced?)') from None
+
+
+class RecorderNode(Node):
+    """Subscribe raw to the configured topics and write every message to a recording."""
+
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        robot_keys = [k for k in self._parameter_overrides if is_robot_key(k)]
+        reject_unknown_overrides(self, [s.name for s in RECORDER_SPECS] + robot_keys)
+        values = validate(declare_schema(self, RECORDER_SPECS), RECORDER_SPECS)
+        pairs = parse_topic_specs(list(values['topics']))
+        typestore = typestore_for_bbh()
+        classes = []
+        for i, (topic, msgtype) in enumerate(pairs):
+            if msgtype not in typestore.fielddefs:
+                raise ParamsError(f'topics[{i}]', f'type {msgtype} is not known to the bag '
+                                                  'typestore (Jazzy + bbh_msgs)')
+            classes.append(_message_class(msgtype, f'topics[{i}]'))
+
+        self._stop_requested = False
+        self._wall_fallbacks = 0
+        self._clock = self.get_clock()
+        self._writer = SegmentedBagWriter(
+            values['output_dir'], storage_id=values['storage_id'],
+            segment_duration_ns=round(values['segment_duration_s'] * 1e9),
+            typestore=typestore, flush_interval_ns=round(values['flush_interval_s'] * 1e9))
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=values['qos_depth'],
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+        self._subscriptions_by_topic: dict[str, Any] = {}
+        try:
+            for (topic, msgtype), cls in zip(pairs, classes):
+                resolved = self.resolve_topic_name(topic)   # namespace and remapping applied
+                self._writer.add_topic(resolved, msgtype)
+                self._subscriptions_by_topic[resolved] = self.create_subscription(
+                    cls, resolved, self._make_callback(resolved), qos, raw=True)
+        except BaseException:
+            self._writer.close()
+            raise
+        self.get_logger().info(
+            f'recording {len(pairs)} topics to {values["output_dir"]} '
+            f'({values["storage_id"]}, {values["segment_duration_s"]} s segments): '
+            + ', '.join(self._subscriptions_by_topic))
+
+    # ------------------------------------------------------------------ recording
+
+    def _stamp_ns(self) -> int:
+        """Reception time [ns]: node clock (sim time in the graph), wall time if it is 0."""
+        ns = self._clock.now().nanoseconds
+        if ns == 0:
+            self._wall_fallbacks += 1
+            return time.time_ns()
+        return ns
+
+    def _make_callback(self, topic: str) -> Callable[[bytes], None]:
+        write = self._writer.write
+        stamp = self._stamp_ns
+
+        def on_message(raw: bytes) -> None:
+            write(topic, stamp(), raw)
+        return on_message
+
+    @property
+    def message_count(self) -> int:
+        """Messages written so far."""
+        return self._writer.message_count
+
+    def request_stop(self, signum: int | None = None, _frame: FrameType | None = None) -> None:
+        """Signal handler: leave the spin loop after the current callback."""
+        self._stop_requested = True
+
+    def spin(self) -> None:
+        """Spin until shutdown or a stop request, flushing the recording while idle.
+
+        A ``spin_once`` loop, as ENVIRONMENT.md found ``EventsExecutor.spin``
+        unreliable; the global SingleThreadedExecutor is used.
+        """
+        while rclpy.ok() and not self._stop_requested:
+            rclpy.spin_once(self, timeout_sec=SPIN_TIMEOUT_S)
+            self._writer.flush_if_due()
+
+    def destroy_node(self) -> None:
+        """Close the recording (last segment gets its metadata.yaml), then the node.
+
+        :raises BagError: if closing the recording failed (after destroying the node).
+        """
+        error: BagError | None = None
+        writer = getattr(self, '_writer', None)
+        if writer is not None:
+            try:
+                writer.close()
+                note = (f'; {self._wall_fallbacks} stamped with wall time (no clock yet)'
+                        if self._wall_fallbacks else '')
+                self.get_logger().info(f'closed {writer.out_dir}: {writer.message_count} '
+                                       f'messages in {writer.segment_count} segments{note}')
+            except BagError as exc:
+                error = exc
+        super().destroy_node()
+        if error is not None:
+            raise error
+
+
+def main(args: list[str] | None = None) -> None:
+    """Entry point of ``recorder_node``."""
+    try:
+        require_localhost_discovery()
+    except LoopbackRequiredError as exc:
+        fatal(str(exc))
+    # rclpy's own handlers would raise KeyboardInterrupt at any bytecode, possibly in the
+    # middle of a write; ours only set a flag that the spin loop checks.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    node: RecorderNode | None = None
+    close_error: str | None = None
+    try:
+        node = RecorderNode()
+        signal.signal(signal.SIGINT, node.request_stop)
+        signal.signal(signal.SIGTERM, node.request_stop)
+        node.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ParamsError, BagError) as exc:
+        fatal(str(exc))
+    finally:
+        if node is not None:
+            try:
+                node.destroy_node()
+            except BagError as exc:
+                close_error = str(exc)
+        rclpy.try_shutdown()
+        if close_error is not None:
+            fatal(close_error)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,26 @@
+from setuptools import find_packages, setup
+
+package_name = 'bbh_tools'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='bbh developers',
+    maintainer_email='bbh@example.org',
+    description='Recorder, bag recovery, analysis CLI, scenario runner and shared node support for bbh.',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'recorder_node = bbh_tools.recorder_node:main',
+            'analyse = bbh_tools.analyse_cli:main',
+        ],
+    },
+)
