@@ -65,7 +65,7 @@
     rig:
       load_mass_kg: 0.5                           # estimate: body clamped on the beam (Fig 3.3), the leg hangs free: piston, rod, rubber foot and pot slider
       gravity_m_s2: 9.81                          # standard gravity
-      initial_position_m: 0.0                     # mid-stroke
+      initial_position_m: 0.0                     # estimate: the bench run starts at mid-stroke (§3.1.3.1 zero)
 
 bbh_sim:
   ros__parameters:

@@ -127,10 +127,11 @@ def test_stall_at_a_reversal_is_flagged():
     assert metrics.stall_count == 1
     stall = metrics.stalls[0]
     assert stall.direction == -1 and stall.reversal
-    assert stall.friction_estimate_n == pytest.approx(210.0, rel=0.02)
     # the stall counts from when the demand is min_error_m (0.05 mm) below the piston
     slope_m_s = 2e-3 / (t_break - t_stop)
     t_start = t_stop + 0.05e-3 / slope_m_s
+    ramp_part = (t_break - t_start) / (t_break - t_stop)
+    assert stall.friction_estimate_n == pytest.approx(2.0 * 105.0 * ramp_part, rel=0.02)
     assert stall.start_s == pytest.approx(t_start, abs=3e-3)
     assert stall.end_s == pytest.approx(t_break, abs=3e-3)
     expected = -0.5 * slope_m_s * ((t_break - t_stop) ** 2 - (t_start - t_stop) ** 2)

@@ -1,0 +1,310 @@
+"""``analyse``: BBH1 bench analysis of one recording (thesis §3.3, Figs 3.19-3.24).
+
+Usage::
+
+    analyse BAG_OR_RECORDING [--json] [--plot OUT.png | --no-plot]
+            [--source measured|truth] [--piston-area-m2 A]
+
+Reads ``/bbh/control/reference`` (demand) and either ``/bbh/hw/state``
+(``--source measured``: what the DAQ saw, ADC-quantised) or
+``/bbh/sim/plant_state`` (``--source truth``: simulator ground truth), aligns
+the demand to the state stamps (zero-order hold of the latest reference at or
+before each state stamp), and runs :func:`bbh_core.analysis.analyse_bench`.
+
+The piston area comes from ``params.yaml`` next to the bag (in the given
+directory, or in the parent of a bag file/directory); ``--piston-area-m2``
+overrides it and is required when there is no ``params.yaml``.
+
+Prints a human summary, or with ``--json`` exactly one JSON object on stdout.
+Writes ``<recording_dir>/bench.png`` unless ``--plot`` or ``--no-plot`` says
+otherwise.  Every failure is one ``analyse: error: ...`` line on stderr and
+exit status 2.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import math
+import pathlib
+import sys
+from typing import Any, Sequence
+
+import numpy as np
+
+from bbh_core.analysis import bench
+from bbh_core.params import ParamsError, ParamsFileError, RobotParams, load_robot
+
+REFERENCE_TOPIC = '/bbh/control/reference'
+STATE_TOPIC = '/bbh/hw/state'
+TRUTH_TOPIC = '/bbh/sim/plant_state'
+PARAMS_FILE_NAME = 'params.yaml'
+PLOT_FILE_NAME = 'bench.png'
+
+
+class AnalyseError(Exception):
+    """A problem with the input that ends the run with exit status 2."""
+
+
+# ----------------------------------------------------------------- recording access
+
+def _bag_module():
+    """``bbh_tools.bag``, imported on first use (looked up in sys.modules first)."""
+    try:
+        return importlib.import_module('bbh_tools.bag')
+    except ImportError as exc:
+        raise AnalyseError(f'cannot import bbh_tools.bag to read recordings: {exc}') from None
+
+
+def _stamp_ns(msg: Any, topic: str, index: int) -> int:
+    try:
+        stamp = msg.header.stamp
+        return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+    except (AttributeError, TypeError, ValueError):
+        raise AnalyseError(f'{topic} message {index} has no header.stamp') from None
+
+
+def _field(msg: Any, topic: str, index: int, path: str) -> float:
+    """``msg.<path>`` where path is like ``joints.position[0]`` (dots and one index each)."""
+    value = msg
+    try:
+        for part in path.split('.'):
+            name, _, rest = part.partition('[')
+            value = getattr(value, name)
+            if rest:
+                value = value[int(rest.rstrip(']'))]
+        return float(value)
+    except (AttributeError, IndexError, TypeError, ValueError):
+        raise AnalyseError(f'{topic} message {index} has no {path}') from None
+
+
+def _topic_series(data: dict, topic: str, fields: Sequence[str]) -> tuple[np.ndarray, ...]:
+    """(stamp_ns int64 (M,), one float (M,) array per field), sorted, duplicate stamps dropped."""
+    messages = data.get(topic) or []
+    if not messages:
+        present = ', '.join(sorted(k for k, v in data.items() if v)) or 'none'
+        raise AnalyseError(f'recording has no messages on {topic} (topics with messages: '
+                           f'{present})')
+    stamps = np.array([_stamp_ns(msg, topic, i) for i, (_, msg) in enumerate(messages)],
+                      dtype=np.int64)
+    if not np.any(stamps):
+        raise AnalyseError(f'every {topic} message has header.stamp = 0')
+    columns = [np.array([_field(msg, topic, i, f) for i, (_, msg) in enumerate(messages)])
+               for f in fields]
+    for f, col in zip(fields, columns):
+        if not np.all(np.isfinite(col)):
+            bad = int(np.flatnonzero(~np.isfinite(col))[0])
+            raise AnalyseError(f'{topic} message {bad}: {f} is not finite ({col[bad]!r})')
+    order = np.argsort(stamps, kind='stable')
+    stamps = stamps[order]
+    keep = np.r_[True, np.diff(stamps) > 0]
+    return (stamps[keep],) + tuple(c[order][keep] for c in columns)
+
+
+def _align(ref_ns: np.ndarray, demand: np.ndarray, state_ns: np.ndarray
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """Demand held from the latest reference at or before each state stamp.
+
+    Returns (mask over the state samples that have a demand, demand at those samples).
+    State samples before the first reference, or more than one reference
+    period after the last one, have none.
+    """
+    idx = np.searchsorted(ref_ns, state_ns, side='right') - 1
+    period = int(np.median(np.diff(ref_ns))) if ref_ns.shape[0] > 1 else 0
+    mask = (idx >= 0) & (state_ns <= ref_ns[-1] + period)
+    return mask, demand[idx[mask]]
+
+
+# ----------------------------------------------------------------- params
+
+def _find_params(path: pathlib.Path) -> pathlib.Path | None:
+    candidates = ([path / PARAMS_FILE_NAME] if path.is_dir() else []) + \
+        [path.parent / PARAMS_FILE_NAME]
+    for cand in candidates:
+        if cand.is_file():
+            return cand
+    return None
+
+
+def _theory(robot: RobotParams) -> dict[str, float] | None:
+    """Paper 1 eqs 12-16 for the run's first actuator, with the thesis K_p = 200 1/m."""
+    act = robot.actuators[0]
+    acc = act.accumulator
+    if acc is None:
+        return None
+    p_m = acc.mean_working_pressure_pa
+    if robot.supply_pressure_pa <= p_m:
+        return None
+    e_c = bench.elastance_compliant_n_per_m5(acc.adiabatic_index, p_m,
+                                             acc.mean_gas_volume_m3)           # eq 14
+    c_x = bench.valve_cx_m3_per_s(act.valve.flow_coefficient, robot.supply_pressure_pa,
+                                  p_m)                                          # eq 12
+    integral = bench.error_time_integral_theory_m_s(
+        act.coulomb_friction_n, e_c, bench.THESIS_KP_PER_M, c_x, act.piston_area_m2)  # eq 16
+    return {'coulomb_friction_n': act.coulomb_friction_n, 'elastance_n_per_m5': e_c,
+            'cx_m3_per_s': c_x, 'kp_per_m': bench.THESIS_KP_PER_M,
+            'error_time_integral_m_s': integral}
+
+
+# ----------------------------------------------------------------- command line
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not a number: {text!r}') from None
+    if not math.isfinite(value) or value <= 0.0:
+        raise argparse.ArgumentTypeError(f'must be finite and > 0, got {text!r}')
+    return value
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog='analyse',
+        description='BBH1 bench analysis: tracking error, friction stalls (F_c ~ dP A_p) '
+                    'and the error-time integral (thesis sec 3.3, Paper 1 eq 16).')
+    p.add_argument('recording', help='bag directory/file, or the recording directory holding it')
+    p.add_argument('--json', action='store_true', help='print one JSON object instead of text')
+    plot = p.add_mutually_exclusive_group()
+    plot.add_argument('--plot', metavar='OUT.png', help='plot path (default: '
+                      f'<recording_dir>/{PLOT_FILE_NAME})')
+    plot.add_argument('--no-plot', action='store_true', help='do not write a plot')
+    p.add_argument('--source', choices=('measured', 'truth'), default='measured',
+                   help=f'measured = {STATE_TOPIC} (default), truth = {TRUTH_TOPIC}')
+    p.add_argument('--piston-area-m2', type=_positive_float, default=None,
+                   help='piston area A_p [m^2]; overrides / replaces params.yaml')
+    p.add_argument('--settle-s', type=float, default=bench.DEFAULT_SETTLE_S,
+                   help='initial span excluded from analysis [s] (default %(default)s)')
+    p.add_argument('--stall-velocity-m-s', type=float, default=bench.DEFAULT_STALL_VELOCITY_M_S,
+                   help='stationary below this piston speed [m/s] (default %(default)s)')
+    p.add_argument('--min-stall-duration-s', type=float,
+                   default=bench.DEFAULT_MIN_STALL_DURATION_S,
+                   help='shortest stall reported [s] (default %(default)s)')
+    p.add_argument('--min-error-m', type=float, default=bench.DEFAULT_MIN_ERROR_M,
+                   help='smallest |demand - position| in a stall [m] (default %(default)s)')
+    return p
+
+
+def _run(args: argparse.Namespace) -> int:
+    path = pathlib.Path(args.recording)
+    if not path.exists():
+        raise AnalyseError(f'recording {str(path)!r} does not exist')
+    recording_dir = path if path.is_dir() else path.parent
+
+    params_path = _find_params(path)
+    robot = None
+    if params_path is not None:
+        try:
+            robot = load_robot(params_path)
+        except (ParamsError, ParamsFileError) as exc:
+            raise AnalyseError(f'{params_path}: {exc}') from None
+    if args.piston_area_m2 is not None:
+        area = args.piston_area_m2
+    elif robot is not None:
+        area = robot.actuators[0].piston_area_m2
+    else:
+        raise AnalyseError(f'no {PARAMS_FILE_NAME} in {str(recording_dir)!r} to take the '
+                           'piston area from; pass --piston-area-m2')
+
+    bag = _bag_module()
+    state_topic = STATE_TOPIC if args.source == 'measured' else TRUTH_TOPIC
+    try:
+        data = bag.read_recording(str(path), topics=[REFERENCE_TOPIC, state_topic],
+                                  recover_crashed=True)
+    except bag.BagError as exc:
+        raise AnalyseError(f'cannot read {str(path)!r}: {exc}') from None
+
+    ref_ns, demand_ref = _topic_series(data, REFERENCE_TOPIC, ['position[0]'])
+    if args.source == 'measured':
+        fields = ['joints.position[0]', 'pressures[0].fluid_pressure']
+    else:
+        fields = ['piston_position_m[0]', 'piston_pressure_pa[0]']
+    state_ns, position, pressure = _topic_series(data, state_topic, fields)
+    mask, demand = _align(ref_ns, demand_ref, state_ns)
+    if np.count_nonzero(mask) < 2:
+        raise AnalyseError(f'fewer than 2 {state_topic} samples overlap the '
+                           f'{REFERENCE_TOPIC} demand in time')
+    t_ns = state_ns[mask]
+    t_s = (t_ns - t_ns[0]) * 1e-9
+    position, pressure = position[mask], pressure[mask]
+
+    metrics = bench.analyse_bench(
+        t_s, demand, position, pressure, area, settle_s=args.settle_s,
+        stall_velocity_m_s=args.stall_velocity_m_s,
+        min_stall_duration_s=args.min_stall_duration_s, min_error_m=args.min_error_m)
+
+    plot_path = None
+    if not args.no_plot:
+        from bbh_tools.bench_report import plot_bench
+        plot_path = pathlib.Path(args.plot) if args.plot else recording_dir / PLOT_FILE_NAME
+        try:
+            plot_bench(plot_path, t_s, demand, position, pressure, metrics.stalls,
+                       title=f'{path.name}: {args.source} ({state_topic})')
+        except OSError as exc:
+            raise AnalyseError(f'cannot write plot {str(plot_path)!r}: {exc}') from None
+
+    theory = _theory(robot) if robot is not None else None
+    counts = {REFERENCE_TOPIC: len(data.get(REFERENCE_TOPIC) or []),
+              state_topic: len(data.get(state_topic) or []),
+              'aligned_samples': int(t_s.shape[0])}
+    if args.json:
+        out = metrics.to_dict()
+        out.update({
+            'bag': str(path), 'source': args.source, 'state_topic': state_topic,
+            'counts': counts, 'start_stamp_ns': int(t_ns[0]),
+            'duration_s': float(t_s[-1]), 'piston_area_m2': area,
+            'params_file': str(params_path) if params_path is not None else None,
+            'plot': str(plot_path) if plot_path is not None else None,
+            'detector': {'settle_s': args.settle_s,
+                         'stall_velocity_m_s': args.stall_velocity_m_s,
+                         'min_stall_duration_s': args.min_stall_duration_s,
+                         'min_error_m': args.min_error_m,
+                         'smoothing_window_s': bench.DEFAULT_SMOOTHING_WINDOW_S,
+                         'min_pressure_rise_pa': bench.DEFAULT_MIN_PRESSURE_RISE_PA,
+                         'min_monotonicity': bench.DEFAULT_MIN_MONOTONICITY,
+                         'position_resolution_m': bench.DEFAULT_POSITION_RESOLUTION_M},
+            'theory': theory,
+        })
+        print(json.dumps(out, indent=2, allow_nan=False))
+    else:
+        from bbh_tools.bench_report import format_summary
+        extra: dict[str, Any] = {
+            'recording': str(path),
+            'source': f'{args.source} ({state_topic})',
+            'samples': f'{t_s.shape[0]} over {t_s[-1]:.3f} s '
+                       f'(first {args.settle_s:g} s excluded)',
+            'piston area A_p': f'{area:.4g} m^2',
+        }
+        if robot is not None:
+            extra['configured F_c'] = f'{robot.actuators[0].coulomb_friction_n:g} N ' \
+                                      f'({params_path})'
+        if theory is not None:
+            extra['eq 16 with these params, K_p = 200 1/m'] = \
+                f'{theory["error_time_integral_m_s"] * 1e3:.3g} mm*s ' \
+                f'(E_c = {theory["elastance_n_per_m5"]:.3g} N/m^5)'
+        if plot_path is not None:
+            extra['plot'] = str(plot_path)
+        print(format_summary(metrics, extra))
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Console entry point; returns the exit status (0 ok, 2 on any error)."""
+    try:
+        args = _parser().parse_args(argv)
+    except SystemExit as exc:                      # argparse: --help (0) or usage error (2)
+        return int(exc.code) if isinstance(exc.code, int) else 2
+    try:
+        return _run(args)
+    except (AnalyseError, ParamsError, ParamsFileError, ValueError) as exc:
+        message = str(exc)
+    except OSError as exc:
+        message = f'{type(exc).__name__}: {exc}'
+    except Exception as exc:                       # bag readers may raise their own types
+        message = f'unexpected {type(exc).__name__}: {exc}'
+    print(f'analyse: error: {message}', file=sys.stderr)
+    return 2
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,170 @@
+"""Start the bbh node graph as separate processes, by installed executable path.
+
+There is no ``launch`` here (../shared/ENVIRONMENT.md), so this is the
+small, explicit launcher used by ``./bbh demo``, ``./bbh run`` and the system
+tests.  Every process gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and the
+caller's ``ROS_DOMAIN_ID``.  No rclpy import.
+"""
+from __future__ import annotations
+
+import os
+import pathlib
+import shutil
+import signal
+import subprocess
+import time
+from dataclasses import dataclass, field
+
+#: (package, executable) of each graph role.
+EXECUTABLES = {
+    'sim': ('bbh_sim', 'sim_node'),
+    'hw': ('bbh_hw', 'hw_node'),
+    'controller': ('bbh_control', 'controller_node'),
+    'recorder': ('bbh_tools', 'recorder_node'),
+}
+
+#: Topics the recorder stores for a bench run: (topic, type).
+BENCH_TOPICS = (
+    ('/clock', 'rosgraph_msgs/msg/Clock'),
+    ('/bbh/daq/sample', 'bbh_msgs/msg/DaqSample'),
+    ('/bbh/daq/command', 'bbh_msgs/msg/DaqCommand'),
+    ('/bbh/hw/state', 'bbh_msgs/msg/HwState'),
+    ('/bbh/control/valve_command', 'bbh_msgs/msg/ValveCommand'),
+    ('/bbh/control/reference', 'sensor_msgs/msg/JointState'),
+    ('/bbh/sim/plant_state', 'bbh_msgs/msg/PlantState'),
+)
+
+
+class GraphError(RuntimeError):
+    """An executable is missing or a node exited with an error."""
+
+
+def executable_path(install_dir: pathlib.Path, role: str) -> pathlib.Path:
+    """``install/<pkg>/lib/<pkg>/<exe>`` for a role, as ``ros2 run <pkg> <exe>`` finds it."""
+    pkg, exe = EXECUTABLES[role]
+    path = install_dir / pkg / 'lib' / pkg / exe
+    marker = install_dir / pkg / 'share' / 'ament_index' / 'resource_index' / 'packages' / pkg
+    if not path.is_file() or not marker.is_file():
+        raise GraphError(f'{pkg}/{exe} is not installed at {path} (run ./bbh build)')
+    return path
+
+
+def node_environment(domain_id: int) -> dict[str, str]:
+    """The caller's environment with DDS pinned to loopback and a given domain."""
+    env = dict(os.environ)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+@dataclass
+class Graph:
+    """A running set of node processes; use as a context manager to stop them."""
+
+    install_dir: pathlib.Path
+    params_files: list[pathlib.Path]
+    log_dir: pathlib.Path
+    domain_id: int
+    procs: dict[str, subprocess.Popen] = field(default_factory=dict)
+
+    def start(self, role: str, extra_params: dict[str, str] | None = None,
+              env: dict[str, str] | None = None) -> subprocess.Popen:
+        """Start one node: ``<exe> --ros-args --params-file F... -p k:=v``."""
+        cmd = [str(executable_path(self.install_dir, role)), '--ros-args']
+        for f in self.params_files:
+            cmd += ['--params-file', str(f)]
+        for k, v in (extra_params or {}).items():
+            cmd += ['-p', f'{k}:={v}']
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        log = open(self.log_dir / f'{role}.log', 'w')
+        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
+                                env=env or node_environment(self.domain_id),
+                                start_new_session=True)
+        log.close()
+        self.procs[role] = proc
+        return proc
+
+    def log(self, role: str) -> str:
+        path = self.log_dir / f'{role}.log'
+        return path.read_text() if path.exists() else ''
+
+    def wait(self, role: str, timeout_s: float) -> int:
+        """Wait for one node to exit; returns its exit code."""
+        try:
+            return self.procs[role].wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            raise GraphError(f'{role} still running after {timeout_s} s; log:\n'
+                             f'{self.log(role)[-2000:]}') from None
+
+    def kill(self, role: str, sig: int = signal.SIGKILL) -> None:
+        proc = self.procs[role]
+        if proc.poll() is None:
+            proc.send_signal(sig)
+
+    def stop(self, timeout_s: float = 10.0) -> dict[str, int]:
+        """SIGINT every running node (the recorder closes its bag), then SIGKILL stragglers."""
+        for proc in self.procs.values():
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + timeout_s
+        codes = {}
+        for role, proc in self.procs.items():
+            try:
+                codes[role] = proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                codes[role] = proc.wait()
+        return codes
+
+    def __enter__(self) -> 'Graph':
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+def topics_parameter(topics=BENCH_TOPICS) -> str:
+    """The recorder's ``topics`` parameter value for ``-p``."""
+    return '[' + ','.join(f'"{t}:{ty}"' for t, ty in topics) + ']'
+
+
+def run_bench_graph(install_dir: pathlib.Path, params_file: pathlib.Path,
+                    run_dir: pathlib.Path, domain_id: int, overlay: str = '',
+                    storage_id: str = 'mcap', sim_timeout_s: float = 600.0) -> pathlib.Path:
+    """Run sim, hw, controller and recorder as four processes; return the recording dir.
+
+    ``overlay`` is extra params-file YAML (e.g. a shorter ``bbh_sim: duration_s``)
+    written next to the recording and passed after ``params_file``.
+    """
+    run_dir.mkdir(parents=True, exist_ok=True)
+    bag_dir = run_dir / 'bag'
+    if bag_dir.exists():
+        shutil.rmtree(bag_dir)
+    files = [params_file]
+    if overlay:
+        (run_dir / 'overlay.yaml').write_text(overlay)
+        files.append(run_dir / 'overlay.yaml')
+    graph = Graph(install_dir, files, run_dir / 'logs', domain_id)
+    with graph:
+        graph.start('recorder', {'output_dir': str(bag_dir), 'storage_id': storage_id,
+                                 'topics': topics_parameter()})
+        graph.start('hw')
+        graph.start('controller')
+        # hw + recorder on the samples; controller + recorder on the hw state
+        graph.start('sim', {'wait_for_subscribers':
+                            '["/bbh/daq/sample=2","/bbh/hw/state=2",'
+                            '"/bbh/control/valve_command=2","/bbh/daq/command=2"]'})
+        code = graph.wait('sim', sim_timeout_s)
+        codes = graph.stop()
+    bag_dir.mkdir(parents=True, exist_ok=True)
+    for f in files:
+        shutil.copy(f, bag_dir / ('params.yaml' if f == params_file else f.name))
+    if code != 0:
+        raise GraphError(f'simulator exited with {code}:\n{graph.log("sim")[-3000:]}')
+    bad = {r: c for r, c in codes.items() if r != 'sim' and c not in (0, -signal.SIGINT)}
+    if bad:
+        raise GraphError(f'nodes failed: {bad}\n' + '\n'.join(
+            f'--- {r}\n{graph.log(r)[-1500:]}' for r in bad))
+    return bag_dir
