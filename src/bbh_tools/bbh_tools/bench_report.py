@@ -136,6 +136,8 @@ def format_summary(metrics: BenchMetrics, extra: Mapping[str, Any] | None = None
                  f'{THESIS_ERROR_TIME_INTEGRAL_MEASURED_M_S * _MM_S_PER_M_S:.2g} mm*s measured, '
                  'Fig 3.24)')
     if math.isfinite(med_i):
-        lines.append(f'    ratio to thesis theory {med_i / THESIS_ERROR_TIME_INTEGRAL_THEORY_M_S:.2f}, '
-                     f'to thesis measurement {med_i / THESIS_ERROR_TIME_INTEGRAL_MEASURED_M_S:.2f}')
+        to_theory = med_i / THESIS_ERROR_TIME_INTEGRAL_THEORY_M_S
+        to_measured = med_i / THESIS_ERROR_TIME_INTEGRAL_MEASURED_M_S
+        lines.append(f'    ratio to thesis theory {to_theory:.2f}, '
+                     f'to thesis measurement {to_measured:.2f}')
     return '\n'.join(lines)

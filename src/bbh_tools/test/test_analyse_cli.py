@@ -280,3 +280,18 @@ def test_module_constants_match_the_message_contract():
     assert analyse_cli.REFERENCE_TOPIC == '/bbh/control/reference'
     assert analyse_cli.TRUTH_TOPIC == '/bbh/sim/plant_state'
     assert math.isclose(P_HOLD_PA, 95.8e5, rel_tol=1e-3)
+
+
+def test_summary_and_plot_without_stalls(tmp_path):
+    from bbh_core.analysis import analyse_bench
+    from bbh_tools.bench_report import format_summary, plot_bench
+    t = np.arange(0.0, 1.0, 1e-3)
+    demand = 1e-3 * np.sin(2 * math.pi * t)
+    pressure = np.full_like(t, P_HOLD_PA)
+    metrics = analyse_bench(t, demand, demand, pressure, A_P_M2)
+    text = format_summary(metrics, {'recording': 'x', 'duration': 1.0})
+    assert 'stalls: 0' in text and 'n/a' in text and 'recording: x' in text
+    png = plot_bench(tmp_path / 'none.png', t, demand, demand, pressure)
+    assert png.read_bytes()[:4] == b'\x89PNG'
+    with pytest.raises(ValueError, match='pressure_pa'):
+        plot_bench(tmp_path / 'bad.png', t, demand, demand, pressure[:-1])

@@ -39,6 +39,9 @@ Stall detector (:func:`analyse_bench`)
    error needs more piston-side force, eq 1 / eq 3-1), is at least
    ``min_pressure_rise_pa``, and is at least ``min_monotonicity`` of the
    pressure's total variation over the stall.
+5. A stall entered while moving against the breakaway direction is flagged
+   ``reversal``: there the friction swings between its two Coulomb limits, so
+   |dP| A_p is ~2 F_c, against ~F_c (§3.3.1) for a restart in the same direction.
 """
 from __future__ import annotations
 

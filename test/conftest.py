@@ -1,0 +1,27 @@
+"""Shared fixtures: the installed workspace, one bench run recorded through the graph."""
+import os
+import pathlib
+
+import pytest
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+INSTALL = pathlib.Path(os.environ.get('BBH_INSTALL', REPO / 'install'))
+BBH1 = REPO / 'config' / 'bbh1.yaml'
+# Distinct DDS domains per graph so tests never hear each other.
+DOMAIN_BENCH, DOMAIN_KILL, DOMAIN_BAD, DOMAIN_ENV = 71, 72, 73, 74
+BENCH_DURATION_S = 6.0
+
+
+@pytest.fixture(scope='session', autouse=True)
+def loopback_only():
+    """Every system test runs with DDS confined to loopback."""
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+
+
+@pytest.fixture(scope='session')
+def bench_run(tmp_path_factory):
+    """One BBH1 bench run through the four-process graph; returns the recording dir."""
+    from bbh_tools.graph import run_bench_graph
+    run_dir = tmp_path_factory.mktemp('bench')
+    overlay = f'bbh_sim:\n  ros__parameters:\n    duration_s: {BENCH_DURATION_S}\n'
+    return run_bench_graph(INSTALL, BBH1, run_dir, DOMAIN_BENCH, overlay=overlay)
