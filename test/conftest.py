@@ -12,12 +12,6 @@ DOMAIN_BENCH, DOMAIN_KILL, DOMAIN_BAD, DOMAIN_ENV = 71, 72, 73, 74
 BENCH_DURATION_S = 6.0
 
 
-@pytest.fixture(scope='session', autouse=True)
-def loopback_only():
-    """Every system test runs with DDS confined to loopback."""
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-
-
 @pytest.fixture(scope='session')
 def bench_run(tmp_path_factory):
     """One BBH1 bench run through the four-process graph; returns the recording dir."""

@@ -5,13 +5,23 @@ import pytest
 from conftest import BBH1, BENCH_DURATION_S
 
 
+def _one_per_period(messages, key):
+    out = {}
+    for t, m in messages:
+        k = key(m)
+        k = (k.sec, k.nanosec) if hasattr(k, 'sec') else k
+        out[k] = (t, m)
+    return [out[k] for k in sorted(out)]
+
+
 def _series(recording):
     from bbh_tools.bag import read_recording
     data = read_recording(recording, topics=['/bbh/hw/state', '/bbh/control/reference',
                                              '/bbh/sim/plant_state'])
-    state = data['/bbh/hw/state']
-    ref = data['/bbh/control/reference']
-    truth = data['/bbh/sim/plant_state']
+    # the start-up handshake may repeat period 0; keep one message per period
+    state = _one_per_period(data['/bbh/hw/state'], lambda m: m.period_index)
+    ref = _one_per_period(data['/bbh/control/reference'], lambda m: m.header.stamp)
+    truth = _one_per_period(data['/bbh/sim/plant_state'], lambda m: m.period_index)
     k = np.array([m.period_index for _, m in state])
     y = np.array([m.joints.position[0] for _, m in state])
     p = np.array([m.pressures[0].fluid_pressure for _, m in state])

@@ -35,6 +35,8 @@ NODE_SPECS = [
     ParamSpec('wait_for_subscribers', 'str[]',
               'start only once each "topic=count" has that many subscribers',
               default=[f'{ns.TOPIC_DAQ_SAMPLE}=1']),
+    ParamSpec('startup_settle_s', 'float', 'wall-clock pause after the graph connected [s]',
+              default=0.5, minimum=0.0),
     ParamSpec('publish_ground_truth', 'bool', 'publish bbh_msgs/PlantState every period',
               default=True),
 ]
@@ -57,6 +59,7 @@ class SimNode(Node):
         self.command_timeout_s = values['command_timeout_s']
         self.startup_timeout_s = values['startup_timeout_s']
         self.publish_truth = values['publish_ground_truth']
+        self.startup_settle_s = values['startup_settle_s']
         self.wait_for = []
         for entry in values['wait_for_subscribers']:
             topic, _, count = entry.partition('=')
@@ -107,6 +110,10 @@ class SimNode(Node):
                     f'graph not ready after {self.startup_timeout_s} s: command publishers '
                     f'{self.count_publishers(ns.TOPIC_DAQ_COMMAND)}/1, waiting for '
                     f'{", ".join(missing) or "nothing else"}')
+            self.executor_.spin_once(timeout_sec=0.05)
+        # Graph discovery runs slightly ahead of DDS endpoint matching: let it settle.
+        settle_end = time.monotonic() + self.startup_settle_s
+        while time.monotonic() < settle_end:
             self.executor_.spin_once(timeout_sec=0.05)
 
     def _publish_period(self, k: int) -> None:

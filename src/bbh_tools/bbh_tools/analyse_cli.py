@@ -191,6 +191,14 @@ def _run(args: argparse.Namespace) -> int:
         raise AnalyseError(f'recording {str(path)!r} does not exist')
     recording_dir = path if path.is_dir() else path.parent
 
+    bag = _bag_module()
+    state_topic = STATE_TOPIC if args.source == 'measured' else TRUTH_TOPIC
+    try:
+        data = bag.read_recording(str(path), topics=[REFERENCE_TOPIC, state_topic],
+                                  recover_crashed=True)
+    except bag.BagError as exc:
+        raise AnalyseError(f'cannot read {str(path)!r}: {exc}') from None
+
     params_path = _find_params(path)
     robot = None
     if params_path is not None:
@@ -203,16 +211,8 @@ def _run(args: argparse.Namespace) -> int:
     elif robot is not None:
         area = robot.actuators[0].piston_area_m2
     else:
-        raise AnalyseError(f'no {PARAMS_FILE_NAME} in {str(recording_dir)!r} to take the '
-                           'piston area from; pass --piston-area-m2')
-
-    bag = _bag_module()
-    state_topic = STATE_TOPIC if args.source == 'measured' else TRUTH_TOPIC
-    try:
-        data = bag.read_recording(str(path), topics=[REFERENCE_TOPIC, state_topic],
-                                  recover_crashed=True)
-    except bag.BagError as exc:
-        raise AnalyseError(f'cannot read {str(path)!r}: {exc}') from None
+        raise AnalyseError(f'no {PARAMS_FILE_NAME} in {str(recording_dir)!r} or its parent '
+                           'to take the piston area from; pass --piston-area-m2')
 
     ref_ns, demand_ref = _topic_series(data, REFERENCE_TOPIC, ['position[0]'])
     if args.source == 'measured':
