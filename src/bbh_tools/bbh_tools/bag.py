@@ -28,6 +28,7 @@ import errno
 import fcntl
 import functools
 import io
+import operator
 import os
 import pathlib
 import re
@@ -411,25 +412,31 @@ class SegmentedBagWriter:
         :raises BagWriteError: unknown topic, negative timestamp, closed writer, I/O error.
         """
         seg = self._segment
-        if seg is None or not (seg.start_ns - self.segment_duration_ns < timestamp_ns
-                               < seg.start_ns + self.segment_duration_ns):
+        span = self.segment_duration_ns
+        # Fast path: a valid stamp inside the open segment's window.  Everything else is
+        # checked before it reaches rosbags, whose mcap writer updates its index before
+        # encoding and would be left inconsistent by a bad stamp or payload.
+        if (seg is None or type(timestamp_ns) is not int or timestamp_ns < 0
+                or not seg.start_ns - span < timestamp_ns < seg.start_ns + span
+                or not isinstance(raw_cdr_bytes, (bytes, memoryview))):
             self._check_open()
-            if isinstance(timestamp_ns, bool) or not isinstance(timestamp_ns, int) \
-                    or timestamp_ns < 0:
-                raise BagWriteError(f'timestamp_ns must be a non-negative integer [ns], '
-                                    f'got {timestamp_ns!r}')
-            seg = self._roll(timestamp_ns)
+            timestamp_ns = self._checked_stamp(timestamp_ns)
+            try:    # any buffer (bytes, bytearray, numpy uint8 array from rosbags)
+                raw_cdr_bytes = bytes(memoryview(raw_cdr_bytes))
+            except TypeError:
+                raise BagWriteError(f'message data for {topic} must be bytes (serialised '
+                                    f'CDR), got {type(raw_cdr_bytes).__name__}') from None
+            if seg is None or not seg.start_ns - span < timestamp_ns < seg.start_ns + span:
+                if topic not in self._topics:
+                    raise self._unknown_topic(topic)
+                seg = self._roll(timestamp_ns)
         conn = seg.connections.get(topic)
         if conn is None:
-            self._check_open()
-            raise BagWriteError(f'topic {topic!r} was not added to recording '
-                                f'{str(self.out_dir)!r} (add_topic first)')
+            raise self._unknown_topic(topic)
         try:
             seg.writer.write(conn, timestamp_ns, raw_cdr_bytes)
-        except (OSError, sqlite3.Error, TypeError, AttributeError, OverflowError) as exc:
-            # TypeError/AttributeError/OverflowError: a non-integer or negative stamp, or
-            # data that is not bytes, caught by rosbags' encoder.
-            raise BagWriteError(f'writing {topic} at {timestamp_ns!r} ns to '
+        except (OSError, sqlite3.Error) as exc:
+            raise BagWriteError(f'writing {topic} at {timestamp_ns} ns to '
                                 f'{str(seg.path)!r} failed: {exc}') from exc
         seg.messages += 1
         self._message_count += 1
@@ -476,6 +483,24 @@ class SegmentedBagWriter:
     def _check_open(self) -> None:
         if self._closed:
             raise BagWriteError(f'recording {str(self.out_dir)!r} is already closed')
+
+    @staticmethod
+    def _checked_stamp(timestamp_ns: Any) -> int:
+        """``timestamp_ns`` as a plain non-negative int (numpy integers accepted)."""
+        if not isinstance(timestamp_ns, bool):
+            try:
+                value = operator.index(timestamp_ns)
+            except TypeError:
+                pass
+            else:
+                if value >= 0:
+                    return value
+        raise BagWriteError(f'timestamp_ns must be a non-negative integer [ns], '
+                            f'got {timestamp_ns!r}')
+
+    def _unknown_topic(self, topic: str) -> BagWriteError:
+        return BagWriteError(f'topic {topic!r} was not added to recording '
+                             f'{str(self.out_dir)!r} (add_topic first)')
 
     def _write_recording_file(self) -> None:
         """(Re)write ``recording.yaml``: what a reader should expect, even after a crash."""

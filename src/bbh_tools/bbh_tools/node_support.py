@@ -127,8 +127,12 @@ def stamp_from_ns(time_ns: int):
     return Time(sec=time_ns // 1_000_000_000, nanosec=time_ns % 1_000_000_000)
 
 
-def lockstep_qos(depth: int = 10):
-    """Reliable, volatile, keep-last QoS used on every lock-step topic."""
+def lockstep_qos(depth: int = 1000):
+    """Reliable, volatile, keep-last QoS of every graph topic.
+
+    The deep history lets a briefly stalled subscriber (the recorder, a VM
+    pause of ~30 ms) catch up without the writer dropping samples.
+    """
     from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy, DurabilityPolicy
     return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
                       history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)

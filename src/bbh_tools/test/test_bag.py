@@ -1,0 +1,380 @@
+"""Tests of bbh_tools.bag: segmented writing, reading, crash recovery and corrupt input."""
+from __future__ import annotations
+
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+import yaml
+from rosbags.highlevel import AnyReader
+from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+
+from bbh_tools import bag
+
+STORAGES = ('mcap', 'sqlite3')
+
+
+@pytest.fixture(scope='module')
+def ts():
+    return bag.typestore_for_bbh()
+
+
+def _daq(ts, k: int):
+    """A DaqSample for period k (1 ms periods)."""
+    T = ts.types['builtin_interfaces/msg/Time']
+    H = ts.types['std_msgs/msg/Header']
+    return ts.types['bbh_msgs/msg/DaqSample'](
+        header=H(stamp=T(sec=k // 1000, nanosec=(k % 1000) * 1_000_000), frame_id='daq'),
+        period_index=k, analog_in_v=np.array([0.5 * k, -1.0, 2.5], dtype=np.float64),
+        encoder_counts=np.array([k % 2**24, 7], dtype=np.uint32))
+
+
+def _hw(ts, k: int):
+    """An HwState (nested JointState and FluidPressure[]) for period k."""
+    T = ts.types['builtin_interfaces/msg/Time']
+    H = ts.types['std_msgs/msg/Header']
+    joints = ts.types['sensor_msgs/msg/JointState'](
+        header=H(stamp=T(sec=0, nanosec=k), frame_id=''), name=['leg_left'],
+        position=np.array([0.001 * k]), velocity=np.array([0.0]), effort=np.array([]))
+    fp = ts.types['sensor_msgs/msg/FluidPressure'](
+        header=H(stamp=T(sec=0, nanosec=k), frame_id='leg_left'), fluid_pressure=1e5 + k,
+        variance=0.0)
+    return ts.types['bbh_msgs/msg/HwState'](
+        header=H(stamp=T(sec=0, nanosec=k), frame_id='hw'), period_index=k, joints=joints,
+        pressures=[fp], fault='' if k % 2 else 'none')
+
+
+def _string(ts, text: str):
+    return ts.types['std_msgs/msg/String'](data=text)
+
+
+def _cdr(ts, msg) -> bytes:
+    return bytes(ts.serialize_cdr(msg, msg.__msgtype__))
+
+
+def _write_sample_recording(ts, out: pathlib.Path, storage_id: str, periods: int = 300,
+                            segment_ns: int = 100_000_000) -> None:
+    with bag.SegmentedBagWriter(out, storage_id=storage_id, segment_duration_ns=segment_ns,
+                                typestore=ts) as w:
+        w.add_topic('/bbh/daq/sample', 'bbh_msgs/msg/DaqSample')
+        w.add_topic('/bbh/hw/state', 'bbh_msgs/msg/HwState')
+        w.add_topic('/chatter', 'std_msgs/msg/String')
+        for k in range(periods):
+            t = k * 1_000_000
+            w.write('/bbh/daq/sample', t, _cdr(ts, _daq(ts, k)))
+            w.write('/bbh/hw/state', t + 1, _cdr(ts, _hw(ts, k)))
+            if k % 10 == 0:
+                w.write('/chatter', t + 2, _cdr(ts, _string(ts, f'hello {k}')))
+
+
+# --------------------------------------------------------------------------- round trip
+
+def test_typestore_has_bbh_and_jazzy_types(ts):
+    for name in ('DaqSample', 'DaqCommand', 'ValveCommand', 'HwState', 'PlantState'):
+        assert f'bbh_msgs/msg/{name}' in ts.fielddefs
+    assert 'sensor_msgs/msg/JointState' in ts.fielddefs
+    # Same RIHS01 as rosidl computes for the built package (from DaqSample.json).
+    assert ts.hash_rihs01('bbh_msgs/msg/DaqSample') == \
+        'RIHS01_7a1ced53d5c9b21730d26050999acf3a45d97f2dae30873cc00bf2a46cce6b47'
+
+
+@pytest.mark.parametrize('storage_id', STORAGES)
+def test_round_trip(tmp_path, ts, storage_id):
+    out = tmp_path / 'rec'
+    _write_sample_recording(ts, out, storage_id)
+    data = bag.read_recording(out)
+    assert sorted(data) == ['/bbh/daq/sample', '/bbh/hw/state', '/chatter']
+    daq = data['/bbh/daq/sample']
+    assert [t for t, _ in daq] == [k * 1_000_000 for k in range(300)]
+    assert [m.period_index for _, m in daq] == list(range(300))
+    np.testing.assert_array_equal(daq[17][1].analog_in_v, [8.5, -1.0, 2.5])
+    np.testing.assert_array_equal(daq[17][1].encoder_counts, [17, 7])
+    assert daq[17][1].header.stamp.nanosec == 17_000_000
+    hw = data['/bbh/hw/state'][42][1]
+    assert hw.pressures[0].fluid_pressure == 1e5 + 42
+    assert list(hw.joints.name) == ['leg_left'] and hw.fault == 'none'
+    assert [m.data for _, m in data['/chatter']] == [f'hello {k}' for k in range(0, 300, 10)]
+
+    only = bag.read_recording(out, topics=['/chatter'])
+    assert list(only) == ['/chatter'] and len(only['/chatter']) == 30
+    with pytest.raises(bag.TopicNotFoundError, match='/nope'):
+        bag.read_recording(out, topics=['/nope'])
+
+    meta = yaml.safe_load((out / bag.RECORDING_FILE).read_text())['bbh_recording']
+    assert meta['storage_id'] == storage_id and meta['closed'] is True
+    assert meta['message_count'] == 630
+    assert {t['name']: t['type'] for t in meta['topics']}['/bbh/hw/state'] == \
+        'bbh_msgs/msg/HwState'
+
+
+@pytest.mark.parametrize('storage_id', STORAGES)
+def test_segments_are_self_describing_bags(tmp_path, ts, storage_id):
+    """Each segment opens with rosbags' own Reader, and AnyReader decodes it from the
+    definitions stored in the bag alone (no typestore given)."""
+    out = tmp_path / 'rec'
+    _write_sample_recording(ts, out, storage_id, periods=50)
+    segs = bag.segment_dirs(out)
+    assert [s.name for s in segs] == ['seg_00000']
+    with Reader(segs[0]) as reader:
+        assert reader.message_count == 105
+        assert {c.topic: c.msgtype for c in reader.connections}['/bbh/daq/sample'] == \
+            'bbh_msgs/msg/DaqSample'
+    with AnyReader([segs[0]]) as reader:
+        conn = next(c for c in reader.connections if c.topic == '/bbh/hw/state')
+        _, _, raw = next(reader.messages(connections=[conn]))
+        assert reader.deserialize(raw, conn.msgtype).pressures[0].fluid_pressure == 1e5
+
+
+def test_segmenting_by_message_timestamp(tmp_path, ts):
+    out = tmp_path / 'rec'
+    raw = _cdr(ts, _string(ts, 'x'))
+    with bag.SegmentedBagWriter(out, segment_duration_ns=100_000_000, typestore=ts) as w:
+        w.add_topic('/chatter', 'std_msgs/msg/String')
+        for k in range(1000):                       # 1 s of 1 ms sim time
+            w.write('/chatter', 5_000_000_000 + k * 1_000_000, raw)
+        assert w.segment_count == 10
+        w.write('/chatter', 1_000, raw)            # sim reset: time jumps back
+    segs = bag.segment_dirs(out)
+    assert [s.name for s in segs] == [f'seg_{i:05d}' for i in range(11)]
+    for i, seg in enumerate(segs[:10]):
+        with Reader(seg) as reader:
+            assert reader.message_count == 100
+            assert reader.start_time == 5_000_000_000 + i * 100_000_000
+    with Reader(segs[10]) as reader:
+        assert reader.message_count == 1
+    data = bag.read_recording(out)['/chatter']
+    assert data[0][0] == 1_000 and len(data) == 1001        # sorted by time
+
+
+def test_single_plain_bag(tmp_path, ts):
+    path = tmp_path / 'plain'
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection('/chatter', 'std_msgs/msg/String', typestore=ts)
+        for i in range(3):
+            w.write(conn, 10 - i, _cdr(ts, _string(ts, f'm{i}')))
+    data = bag.read_recording(path)
+    assert [(t, m.data) for t, m in data['/chatter']] == [(8, 'm2'), (9, 'm1'), (10, 'm0')]
+
+
+def test_writer_misuse(tmp_path, ts):
+    out = tmp_path / 'rec'
+    w = bag.SegmentedBagWriter(out, typestore=ts)
+    with pytest.raises(bag.BagTypeError, match='std_msgs/msg/Nope'):
+        w.add_topic('/x', 'std_msgs/msg/Nope')
+    w.add_topic('/x', 'std_msgs/msg/String')
+    with pytest.raises(bag.BagWriteError, match='already recorded'):
+        w.add_topic('/x', 'std_msgs/msg/Int32')
+    with pytest.raises(bag.BagWriteError, match='/y'):
+        w.write('/y', 0, b'')
+    with pytest.raises(bag.BagWriteError, match='timestamp_ns'):
+        w.write('/x', -5, b'')
+    with pytest.raises(bag.RecordingInUseError):
+        bag.SegmentedBagWriter(out, typestore=ts)
+    w.close()
+    w.close()
+    with pytest.raises(bag.BagWriteError, match='closed'):
+        w.write('/x', 0, b'')
+    with pytest.raises(bag.BagWriteError, match='already holds a recording'):
+        bag.SegmentedBagWriter(out, typestore=ts)
+    with pytest.raises(bag.BagWriteError, match='storage_id'):
+        bag.SegmentedBagWriter(tmp_path / 'other', storage_id='rosbag1')
+
+
+def test_live_recording_is_not_recovered(tmp_path, ts):
+    out = tmp_path / 'rec'
+    raw = _cdr(ts, _string(ts, 'x'))
+    w = bag.SegmentedBagWriter(out, segment_duration_ns=10, typestore=ts)
+    w.add_topic('/x', 'std_msgs/msg/String')
+    for t in (0, 10, 20):                           # three segments, the last one open
+        w.write('/x', t, raw)
+    with pytest.raises(bag.RecordingInUseError, match=str(out)):
+        bag.recover(out)
+    with pytest.raises(bag.RecordingInUseError):
+        bag.read_recording(out)
+    closed = bag.read_recording(out, recover_crashed=False)
+    assert [t for t, _ in closed['/x']] == [0, 10]
+    w.close()
+    assert [t for t, _ in bag.read_recording(out)['/x']] == [0, 10, 20]
+
+
+# --------------------------------------------------------------------------- crash recovery
+
+_CHILD = textwrap.dedent('''
+    import sys, numpy as np
+    from bbh_tools import bag
+    out, storage_id = sys.argv[1], sys.argv[2]
+    ts = bag.typestore_for_bbh()
+    DS = ts.types['bbh_msgs/msg/DaqSample']
+    H = ts.types['std_msgs/msg/Header']
+    T = ts.types['builtin_interfaces/msg/Time']
+    w = bag.SegmentedBagWriter(out, storage_id=storage_id, segment_duration_ns=200_000_000,
+                               typestore=ts)
+    topics = ['/bbh/daq/sample', '/a', '/b']
+    for t in topics:
+        w.add_topic(t, 'bbh_msgs/msg/DaqSample')
+    count = 0
+    k = 0
+    while True:
+        sec, nanosec = divmod(k * 1_000_000, 10**9)
+        msg = DS(header=H(stamp=T(sec=sec, nanosec=nanosec), frame_id=''), period_index=k,
+                 analog_in_v=np.full(8, float(k)), encoder_counts=np.zeros(2, dtype=np.uint32))
+        raw = ts.serialize_cdr(msg, 'bbh_msgs/msg/DaqSample')
+        for t in topics:
+            w.write(t, k * 1_000_000, raw)
+            count += 1
+        k += 1
+        if count % 300 == 0:
+            print(count, flush=True)
+''')
+
+
+def _child_env() -> dict[str, str]:
+    env = dict(os.environ)
+    pkg_root = str(pathlib.Path(bag.__file__).resolve().parents[1])
+    env['PYTHONPATH'] = os.pathsep.join(p for p in (pkg_root, env.get('PYTHONPATH')) if p)
+    return env
+
+
+def _write_then_sigkill(out: pathlib.Path, storage_id: str, min_reported: int) -> int:
+    """Run a writer subprocess, SIGKILL it once it reports ``min_reported`` messages
+    written; return the last count it reported."""
+    proc = subprocess.Popen([sys.executable, '-c', _CHILD, str(out), storage_id],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=_child_env())
+    reported = 0
+    deadline = time.monotonic() + 60
+    try:
+        assert proc.stdout is not None
+        for line in proc.stdout:
+            reported = int(line)
+            if reported >= min_reported or time.monotonic() > deadline:
+                break
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait(timeout=10)
+        proc.stdout.close()
+        err = proc.stderr.read()
+        proc.stderr.close()
+    assert reported >= min_reported, f'writer subprocess failed:\n{err}'
+    return reported
+
+
+@pytest.mark.parametrize('storage_id', STORAGES)
+def test_recover_after_sigkill(tmp_path, storage_id):
+    out = tmp_path / 'rec'
+    reported = _write_then_sigkill(out, storage_id, min_reported=9000)
+    segs = bag.segment_dirs(out)
+    assert not (segs[-1] / 'metadata.yaml').exists()       # the open segment crashed
+    with pytest.raises(bag.BagCorruptError, match='recover'):
+        bag.read_recording(out, recover_crashed=False)
+
+    report = bag.recover(out)
+    assert report.segments_repaired == 1
+    assert report.segments[-1].status == 'repaired'
+    assert report.segments[-1].recovered_messages == report.segments[-1].messages
+    assert report.message_count >= 0.95 * reported, report.summary()
+    for seg in bag.segment_dirs(out):
+        with Reader(seg) as reader:                 # every segment is a proper bag again
+            assert sum(1 for _ in reader.messages()) == reader.message_count
+
+    again = bag.recover(out)                        # idempotent
+    assert again.segments_repaired == 0 and again.message_count == report.message_count
+
+    data = bag.read_recording(out)
+    for topic in ('/bbh/daq/sample', '/a', '/b'):
+        idx = [m.period_index for _, m in data[topic]]
+        assert idx == list(range(len(idx)))         # a gap-free prefix of what was written
+        assert data[topic][-1][1].analog_in_v[0] == float(idx[-1])
+    assert sum(len(v) for v in data.values()) == report.message_count
+
+
+def test_recover_interrupted_recovery_and_empty_segment(tmp_path, ts):
+    """A crash right after a segment directory was made, and a recover() that died between
+    its two renames, are both finished by the next recover()."""
+    out = tmp_path / 'rec'
+    _write_sample_recording(ts, out, 'mcap', periods=150)
+    (out / 'seg_00002').mkdir()                      # crashed before any storage file
+    scratch = out / bag.RECOVERY_DIR
+    scratch.mkdir()
+    os.replace(out / 'seg_00001', scratch / 'seg_00001.crashed')
+    report = bag.recover(out)
+    assert not scratch.exists()
+    assert [s.status for s in report.segments] == ['intact', 'intact', 'repaired']
+    assert report.segments[2].messages == 0
+    data = bag.read_recording(out)
+    assert len(data['/bbh/daq/sample']) == 150 and len(data['/chatter']) == 15
+
+
+# --------------------------------------------------------------------------- corrupt input
+
+def test_missing_paths(tmp_path):
+    missing = tmp_path / 'nothing_here'
+    with pytest.raises(bag.BagNotFoundError, match=str(missing)):
+        bag.read_recording(missing)
+    with pytest.raises(bag.BagNotFoundError, match=str(missing)):
+        bag.recover(missing)
+    empty = tmp_path / 'empty'
+    empty.mkdir()
+    with pytest.raises(bag.BagNotFoundError, match=str(empty)):
+        bag.read_recording(empty)
+    a_file = tmp_path / 'file.mcap'
+    a_file.write_bytes(b'\x89MCAP0\r\n')
+    with pytest.raises(bag.BagNotFoundError, match=str(a_file)):
+        bag.read_recording(a_file)
+
+
+@pytest.mark.parametrize('storage_id', STORAGES)
+def test_random_bytes_in_storage(tmp_path, ts, storage_id):
+    out = tmp_path / 'rec'
+    _write_sample_recording(ts, out, storage_id, periods=150)
+    seg = bag.segment_dirs(out)[0]
+    storage = seg / f'{seg.name}{".mcap" if storage_id == "mcap" else ".db3"}'
+    storage.write_bytes(np.random.default_rng(1).bytes(storage.stat().st_size))
+    with pytest.raises(bag.BagCorruptError, match=str(seg)):
+        bag.read_recording(out)
+    # The same garbage in a crashed segment (no metadata.yaml) cannot be recovered.
+    (seg / 'metadata.yaml').unlink()
+    with pytest.raises(bag.BagCorruptError, match=str(storage)):
+        bag.recover(out)
+
+
+def test_truncated_closed_mcap(tmp_path, ts):
+    out = tmp_path / 'rec'
+    _write_sample_recording(ts, out, 'mcap', periods=150)
+    seg = bag.segment_dirs(out)[0]
+    storage = seg / f'{seg.name}.mcap'
+    with storage.open('r+b') as fh:
+        fh.truncate(storage.stat().st_size // 2)
+    with pytest.raises(bag.BagCorruptError, match=str(seg)):
+        bag.read_recording(out)
+
+
+def test_truncated_metadata_yaml(tmp_path, ts):
+    out = tmp_path / 'rec'
+    _write_sample_recording(ts, out, 'mcap', periods=150)
+    seg = bag.segment_dirs(out)[1]
+    meta = seg / 'metadata.yaml'
+    meta.write_text(meta.read_text()[:200])
+    with pytest.raises(bag.BagCorruptError, match=str(seg)):
+        bag.read_recording(out)
+    meta.write_text('rosbag2_bagfile_information: {version: 9, storage_identifier: mcap')
+    with pytest.raises(bag.BagCorruptError, match=str(seg)):
+        bag.read_recording(out)
+
+
+def test_single_bag_with_missing_storage_file(tmp_path, ts):
+    path = tmp_path / 'plain'
+    with Writer(path, version=9, storage_plugin=StoragePlugin.SQLITE3) as w:
+        conn = w.add_connection('/chatter', 'std_msgs/msg/String', typestore=ts)
+        w.write(conn, 1, _cdr(ts, _string(ts, 'm')))
+    (path / 'plain.db3').unlink()
+    with pytest.raises(bag.BagCorruptError, match=str(path)):
+        bag.read_recording(path)
