@@ -15,9 +15,10 @@ A *recording* is a directory holding
 rosbags writes ``metadata.yaml`` only when a bag is closed and, left alone,
 keeps up to 1 MiB of mcap data (or, for sqlite3, the whole bag as one open
 transaction) in memory.  :class:`SegmentedBagWriter` therefore hands data to
-the operating system every ``flush_interval_ns`` of wall time (mcap: closes
-the pending chunk and flushes the file; sqlite3: commits), so a ``kill -9``
-loses at most that last interval.  A crashed segment (one without
+the operating system every ``flush_interval_ns`` of wall time or
+``flush_max_messages`` messages (mcap: closes the pending chunk and flushes
+the file; sqlite3: commits), so a ``kill -9`` loses at most that last bit.
+A crashed segment (one without
 ``metadata.yaml``) is turned back into a proper bag by :func:`recover`.
 
 No rclpy here: this module is used by the recorder node and by offline tools.
@@ -291,10 +292,11 @@ class _OpenSegment:
 class SegmentedBagWriter:
     """Write a recording as consecutive rosbag2 bags of ``segment_duration_ns`` message time.
 
-    Data is passed to the OS every ``flush_interval_ns`` of wall time (checked
-    on each :meth:`write`; call :meth:`flush` from an idle loop to bound the
-    loss when messages stop), so killing the process loses at most about that
-    interval.  Durability against a power cut is not attempted (no fsync;
+    Data is passed to the OS every ``flush_interval_ns`` of wall time or
+    every ``flush_max_messages`` messages, whichever comes first (checked on
+    each :meth:`write`; call :meth:`flush_if_due` from an idle loop to bound
+    the delay when messages stop), so killing the process loses at most about
+    that much.  Durability against a power cut is not attempted (no fsync;
     sqlite3 runs with ``synchronous=OFF``).
 
     Use as a context manager or call :meth:`close`.
@@ -303,7 +305,7 @@ class SegmentedBagWriter:
     def __init__(self, out_dir: str | os.PathLike[str], storage_id: str = 'mcap',
                  segment_duration_ns: int = 1_000_000_000,
                  typestore: Typestore | None = None,
-                 flush_interval_ns: int = 10_000_000):
+                 flush_interval_ns: int = 10_000_000, flush_max_messages: int = 100):
         """Create the recording directory and ``recording.yaml``.
 
         :param out_dir: recording directory; created if missing, must not
@@ -314,11 +316,15 @@ class SegmentedBagWriter:
             :func:`typestore_for_bbh`.
         :param flush_interval_ns: wall-time interval between hand-overs of
             buffered data to the OS [ns]; 0 flushes after every message.
+        :param flush_max_messages: also flush after this many unflushed
+            messages, bounding the loss after a burst (e.g. a backlog drained
+            after a stall) [messages], >= 1.
         :raises BagWriteError: bad argument, existing recording, or I/O error.
         :raises RecordingInUseError: another live writer holds ``out_dir``.
         """
         if storage_id not in STORAGE_IDS:
-            raise BagWriteError(f'storage_id {storage_id!r} is not one of {", ".join(STORAGE_IDS)}')
+            raise BagWriteError(f'storage_id {storage_id!r} is not one of '
+                                f'{", ".join(STORAGE_IDS)}')
         if isinstance(segment_duration_ns, bool) or not isinstance(segment_duration_ns, int) \
                 or segment_duration_ns <= 0:
             raise BagWriteError(f'segment_duration_ns must be a positive integer [ns], '
@@ -327,10 +333,16 @@ class SegmentedBagWriter:
                 or flush_interval_ns < 0:
             raise BagWriteError(f'flush_interval_ns must be a non-negative integer [ns], '
                                 f'got {flush_interval_ns!r}')
+        if isinstance(flush_max_messages, bool) or not isinstance(flush_max_messages, int) \
+                or flush_max_messages < 1:
+            raise BagWriteError(f'flush_max_messages must be a positive integer, '
+                                f'got {flush_max_messages!r}')
         self.out_dir = pathlib.Path(out_dir)
         self.storage_id = storage_id
         self.segment_duration_ns = segment_duration_ns
         self.flush_interval_ns = flush_interval_ns
+        self.flush_max_messages = flush_max_messages
+        self._unflushed = 0
         self._store = typestore if typestore is not None else typestore_for_bbh()
         self._topics: dict[str, str] = {}                    # topic -> msgtype
         self._definitions: dict[str, tuple[str, str]] = {}   # msgtype -> (msgdef, rihs01)
@@ -440,7 +452,9 @@ class SegmentedBagWriter:
                                 f'{str(seg.path)!r} failed: {exc}') from exc
         seg.messages += 1
         self._message_count += 1
-        if time.monotonic_ns() >= self._next_flush_ns:
+        self._unflushed += 1
+        if self._unflushed >= self.flush_max_messages or \
+                time.monotonic_ns() >= self._next_flush_ns:
             self._flush_segment(seg)
 
     def flush(self) -> None:
@@ -450,7 +464,8 @@ class SegmentedBagWriter:
 
     def flush_if_due(self) -> None:
         """:meth:`flush` if ``flush_interval_ns`` has passed since the last flush."""
-        if self._segment is not None and time.monotonic_ns() >= self._next_flush_ns:
+        if self._segment is not None and self._unflushed and \
+                time.monotonic_ns() >= self._next_flush_ns:
             self._flush_segment(self._segment)
 
     def close(self) -> None:
@@ -509,6 +524,7 @@ class SegmentedBagWriter:
             'storage_id': self.storage_id,
             'segment_duration_ns': self.segment_duration_ns,
             'flush_interval_ns': self.flush_interval_ns,
+            'flush_max_messages': self.flush_max_messages,
             'segment_pattern': f'{SEGMENT_PREFIX}NNNNN',
             'bag_version': BAG_VERSION,
             'started_wall_time_ns': self._started_ns,
@@ -535,7 +551,8 @@ class SegmentedBagWriter:
         self._close_segment()
         index = self._next_index
         path = self.out_dir / f'{SEGMENT_PREFIX}{index:05d}'
-        writer = Writer(path, version=BAG_VERSION, storage_plugin=_STORAGE_PLUGINS[self.storage_id])
+        writer = Writer(path, version=BAG_VERSION,
+                        storage_plugin=_STORAGE_PLUGINS[self.storage_id])
         try:
             writer.open()
             storage = writer.storage
@@ -574,6 +591,7 @@ class SegmentedBagWriter:
         except (OSError, sqlite3.Error) as exc:
             raise BagWriteError(f'flushing {str(seg.path)!r} failed: {exc}') from exc
         self._next_flush_ns = time.monotonic_ns() + self.flush_interval_ns
+        self._unflushed = 0
 
     def _close_segment(self) -> None:
         seg, self._segment = self._segment, None
@@ -712,14 +730,15 @@ def _salvage_mcap(path: pathlib.Path) -> _Salvage:
             if good_pos == 0 and src.pos <= 8:
                 raise BagCorruptError(f'{str(path)!r} is not an mcap file (bad magic)') from None
         except EndOfFile:
-            salvage.note = 'file ends inside a record (crash)' if src.pos < size else ''
+            if good_pos < size:
+                salvage.note = 'file ends inside a record (crash)'
         except (BagCorruptError, McapError, struct.error, ValueError, UnicodeDecodeError,
                 MemoryError) as exc:
             if good_pos == 0:
                 raise BagCorruptError(f'{str(path)!r} is not a readable mcap file: '
                                       f'{exc}') from None
             salvage.note = f'stopped at unreadable data: {exc}'
-    salvage.discarded_bytes = max(0, size - good_pos) if salvage.note else 0
+    salvage.discarded_bytes = size - good_pos
     return salvage
 
 
@@ -780,7 +799,8 @@ def _recording_storage_id(recording: pathlib.Path) -> str | None:
     return sid if sid in STORAGE_IDS else None
 
 
-def _crashed_storage(seg: pathlib.Path, recording: pathlib.Path) -> tuple[str, pathlib.Path | None]:
+def _crashed_storage(seg: pathlib.Path,
+                     recording: pathlib.Path) -> tuple[str, pathlib.Path | None]:
     """``(storage_id, storage file or None)`` of a segment without metadata.yaml."""
     for sid, suffix in _STORAGE_SUFFIX.items():
         candidate = seg / f'{seg.name}{suffix}'
@@ -868,56 +888,67 @@ def recover(recording_dir: str | os.PathLike[str]) -> RecoveryReport:
                                f'and no {SEGMENT_PREFIX}NNNNN directories)')
     crashed_any = any(not (s / 'metadata.yaml').exists() for s in segment_dirs(root))
     lock = _DirLock(root, create=crashed_any or (root / RECOVERY_DIR).exists())
-    if not lock.acquire():
+    try:
+        acquired = lock.acquire()
+    except OSError as exc:
+        raise BagWriteError(f'cannot lock recording {str(root)!r}: {exc}') from exc
+    if not acquired:
         raise RecordingInUseError(f'recording {str(root)!r} is still being written '
                                   f'(pid {lock.owner()}); stop the writer before recovering')
     try:
-        scratch = root / RECOVERY_DIR
-        _finish_interrupted_recovery(scratch, root)
-        reports: list[SegmentReport] = []
-        fallback: list[tuple[str, str]] | None = None
-        base: Typestore | None = None
-        for seg in segment_dirs(root):
-            if (seg / 'metadata.yaml').exists():
-                info = _read_yaml(seg / 'metadata.yaml').get('rosbag2_bagfile_information')
-                sid = str((info or {}).get('storage_identifier', '?'))
-                reports.append(SegmentReport(seg.name, seg, 'intact', sid,
-                                             _bag_message_count(seg)))
-                continue
-            storage_id, storage_file = _crashed_storage(seg, root)
-            if storage_file is None:
-                salvage = _Salvage([], [], note='no storage file was created before the crash')
-            elif storage_id == 'mcap':
-                salvage = _salvage_mcap(storage_file)
-            else:
-                salvage = _salvage_sqlite3(storage_file)
-            if fallback is None:
-                fallback = _expected_topics(root)
-            if base is None:
-                base = typestore_for_bbh()
-            scratch.mkdir(exist_ok=True)
-            tmp = scratch / seg.name
-            try:
-                _rewrite_segment(tmp, storage_id, salvage, fallback, base)
-                count = _verify_bag(tmp)
-            except BagError:
-                raise
-            except Exception as exc:  # rosbags WriterError, OSError
-                raise BagCorruptError(f'rewriting crashed segment {str(seg)!r} failed: '
-                                      f'{exc}') from exc
-            backup = scratch / f'{seg.name}.crashed'
-            os.replace(seg, backup)
-            os.replace(tmp, seg)
-            shutil.rmtree(backup)
-            reports.append(SegmentReport(seg.name, seg, 'repaired', storage_id, count,
-                                         recovered_messages=len(salvage.messages),
-                                         discarded_bytes=salvage.discarded_bytes,
-                                         note=salvage.note))
-        if scratch.exists():
-            shutil.rmtree(scratch)
-        return RecoveryReport(root, tuple(reports))
+        return _recover_locked(root)
+    except OSError as exc:
+        raise BagWriteError(f'recovering {str(root)!r} failed: {exc}') from exc
     finally:
         lock.release()
+
+
+def _recover_locked(root: pathlib.Path) -> RecoveryReport:
+    """The body of :func:`recover`, run while holding the recording's lock."""
+    scratch = root / RECOVERY_DIR
+    _finish_interrupted_recovery(scratch, root)
+    reports: list[SegmentReport] = []
+    fallback: list[tuple[str, str]] | None = None
+    base: Typestore | None = None
+    for seg in segment_dirs(root):
+        if (seg / 'metadata.yaml').exists():
+            info = _read_yaml(seg / 'metadata.yaml').get('rosbag2_bagfile_information')
+            sid = str((info or {}).get('storage_identifier', '?'))
+            reports.append(SegmentReport(seg.name, seg, 'intact', sid,
+                                         _bag_message_count(seg)))
+            continue
+        storage_id, storage_file = _crashed_storage(seg, root)
+        if storage_file is None:
+            salvage = _Salvage([], [], note='no storage file was created before the crash')
+        elif storage_id == 'mcap':
+            salvage = _salvage_mcap(storage_file)
+        else:
+            salvage = _salvage_sqlite3(storage_file)
+        if fallback is None:
+            fallback = _expected_topics(root)
+        if base is None:
+            base = typestore_for_bbh()
+        scratch.mkdir(exist_ok=True)
+        tmp = scratch / seg.name
+        try:
+            _rewrite_segment(tmp, storage_id, salvage, fallback, base)
+            count = _verify_bag(tmp)
+        except BagError:
+            raise
+        except Exception as exc:  # rosbags WriterError, OSError
+            raise BagCorruptError(f'rewriting crashed segment {str(seg)!r} failed: '
+                                  f'{exc}') from exc
+        backup = scratch / f'{seg.name}.crashed'
+        os.replace(seg, backup)
+        os.replace(tmp, seg)
+        shutil.rmtree(backup)
+        reports.append(SegmentReport(seg.name, seg, 'repaired', storage_id, count,
+                                     recovered_messages=len(salvage.messages),
+                                     discarded_bytes=salvage.discarded_bytes,
+                                     note=salvage.note))
+    if scratch.exists():
+        shutil.rmtree(scratch)
+    return RecoveryReport(root, tuple(reports))
 
 
 def _verify_bag(bag: pathlib.Path) -> int:

@@ -141,6 +141,9 @@ class RecorderNode(Node):
         """Reception time [ns]: node clock (sim time in the graph), wall time if it is 0."""
         ns = self._clock.now().nanoseconds
         if ns == 0:
+            if not self._wall_fallbacks:
+                self.get_logger().warning('no /clock yet: stamping with wall time until it '
+                                          'arrives (those messages sort after sim time)')
             self._wall_fallbacks += 1
             return time.time_ns()
         return ns

@@ -206,9 +206,9 @@ def test_live_recording_is_not_recovered(tmp_path, ts):
 # --------------------------------------------------------------------------- crash recovery
 
 _CHILD = textwrap.dedent('''
-    import sys, numpy as np
+    import sys, time, numpy as np
     from bbh_tools import bag
-    out, storage_id = sys.argv[1], sys.argv[2]
+    out, storage_id, paced = sys.argv[1], sys.argv[2], sys.argv[3] == 'paced'
     ts = bag.typestore_for_bbh()
     DS = ts.types['bbh_msgs/msg/DaqSample']
     H = ts.types['std_msgs/msg/Header']
@@ -220,7 +220,12 @@ _CHILD = textwrap.dedent('''
         w.add_topic(t, 'bbh_msgs/msg/DaqSample')
     count = 0
     k = 0
+    t0 = time.perf_counter()
     while True:
+        # Paced like the robot, one period (3 topics) per ms of wall time; or a burst.
+        lag = t0 + k * 1e-3 - time.perf_counter()
+        if paced and lag > 0:
+            time.sleep(lag)
         sec, nanosec = divmod(k * 1_000_000, 10**9)
         msg = DS(header=H(stamp=T(sec=sec, nanosec=nanosec), frame_id=''), period_index=k,
                  analog_in_v=np.full(8, float(k)), encoder_counts=np.zeros(2, dtype=np.uint32))
@@ -241,10 +246,12 @@ def _child_env() -> dict[str, str]:
     return env
 
 
-def _write_then_sigkill(out: pathlib.Path, storage_id: str, min_reported: int) -> int:
+def _write_then_sigkill(out: pathlib.Path, storage_id: str, min_reported: int,
+                        paced: bool = True) -> int:
     """Run a writer subprocess, SIGKILL it once it reports ``min_reported`` messages
     written; return the last count it reported."""
-    proc = subprocess.Popen([sys.executable, '-c', _CHILD, str(out), storage_id],
+    proc = subprocess.Popen([sys.executable, '-c', _CHILD, str(out), storage_id,
+                             'paced' if paced else 'burst'],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=_child_env())
     reported = 0
@@ -267,10 +274,13 @@ def _write_then_sigkill(out: pathlib.Path, storage_id: str, min_reported: int) -
     return reported
 
 
-@pytest.mark.parametrize('storage_id', STORAGES)
-def test_recover_after_sigkill(tmp_path, storage_id):
+@pytest.mark.parametrize('storage_id,paced', [('mcap', True), ('sqlite3', True),
+                                              ('mcap', False)])
+def test_recover_after_sigkill(tmp_path, storage_id, paced):
+    """Paced at 3 kHz, or writing flat out (flush_max_messages bounds the loss)."""
     out = tmp_path / 'rec'
-    reported = _write_then_sigkill(out, storage_id, min_reported=9000)
+    reported = _write_then_sigkill(out, storage_id, min_reported=3000 if paced else 6000,
+                                   paced=paced)
     segs = bag.segment_dirs(out)
     assert not (segs[-1] / 'metadata.yaml').exists()       # the open segment crashed
     with pytest.raises(bag.BagCorruptError, match='recover'):
