@@ -359,7 +359,11 @@ class SegmentedBagWriter:
             raise BagWriteError(f'cannot create recording directory {str(self.out_dir)!r}: '
                                 f'{exc}') from None
         self._lock = _DirLock(self.out_dir)
-        if not self._lock.acquire():
+        try:
+            acquired = self._lock.acquire()
+        except OSError as exc:
+            raise BagWriteError(f'cannot lock {str(self.out_dir)!r}: {exc}') from exc
+        if not acquired:
             raise RecordingInUseError(f'recording {str(self.out_dir)!r} is being written by '
                                       f'another process (pid {self._lock.owner()})')
         try:

@@ -6,7 +6,7 @@ node stands in for ``ros2 bag record``.  Every listed topic is subscribed with
 :class:`bbh_tools.bag.SegmentedBagWriter`, with no deserialisation.
 
 Each message is stamped with the node clock at reception (``/clock`` time when
-``use_sim_time`` is true; wall time while no clock has arrived yet).
+``use_sim_time`` is true; 0 for messages that arrive before the first clock).
 
 Parameters (node section ``bbh_recorder``):
 
@@ -26,7 +26,6 @@ from __future__ import annotations
 import importlib
 import re
 import signal
-import time
 from types import FrameType
 from typing import Any, Callable
 
@@ -111,7 +110,7 @@ class RecorderNode(Node):
             classes.append(_message_class(msgtype, f'topics[{i}]'))
 
         self._stop_requested = False
-        self._wall_fallbacks = 0
+        self._unclocked = 0             # messages stamped before the first /clock
         self._clock = self.get_clock()
         self._writer = SegmentedBagWriter(
             values['output_dir'], storage_id=values['storage_id'],
@@ -138,14 +137,19 @@ class RecorderNode(Node):
     # ------------------------------------------------------------------ recording
 
     def _stamp_ns(self) -> int:
-        """Reception time [ns]: node clock (sim time in the graph), wall time if it is 0."""
+        """Reception time [ns] on the node clock (sim time in the graph).
+
+        The clock reads 0 only with ``use_sim_time`` before the first
+        ``/clock`` has been processed.  Such messages keep stamp 0: they came
+        before sim time started, so they sort first.  (Wall time, tried
+        first, sorted them after the whole run and split them into a segment
+        of their own.)
+        """
         ns = self._clock.now().nanoseconds
+        if ns == 0 and not self._unclocked:
+            self.get_logger().info('no /clock processed yet: stamping 0 until it arrives')
         if ns == 0:
-            if not self._wall_fallbacks:
-                self.get_logger().warning('no /clock yet: stamping with wall time until it '
-                                          'arrives (those messages sort after sim time)')
-            self._wall_fallbacks += 1
-            return time.time_ns()
+            self._unclocked += 1
         return ns
 
     def _make_callback(self, topic: str) -> Callable[[bytes], None]:
@@ -192,8 +196,8 @@ class RecorderNode(Node):
         if writer is not None:
             try:
                 writer.close()
-                note = (f'; {self._wall_fallbacks} stamped with wall time (no clock yet)'
-                        if self._wall_fallbacks else '')
+                note = (f'; {self._unclocked} stamped 0 (before the first /clock)'
+                        if self._unclocked else '')
                 self.get_logger().info(f'closed {writer.out_dir}: {writer.message_count} '
                                        f'messages in {writer.segment_count} segments{note}')
             except BagError as exc:
