@@ -10,7 +10,7 @@
       rig: bench_leg                              # §3.3, Fig 3.3: one leg actuator lifting a load
     timing:
       control_period_s: 0.001                     # Table 3.10: 1 kHz sampling
-      integration_substeps: 50                    # estimate: RK4 at 20 us; halving it changes the bench trajectory < 0.1% (test_plant)
+      integration_substeps: 100                   # estimate: RK4 at 10 us; the stick regime (f_v + b)/M = 2.1e5 1/s needs h < 2.78 M/f_v = 13 us for RK4 stability; 200 sub-steps give the same stall pressures (test_plant)
     hydraulics:
       supply_pressure_pa: 160.0e+5                # Table 3.11
       return_pressure_pa: 0.0                     # estimate: tank at atmospheric (gauge 0)
@@ -24,6 +24,7 @@
       end_stop_damping_n_s_per_m: 2.2e+3          # estimate: damping ratio 1.5 with the 0.5 kg rod
       coulomb_friction_n: 105.0                   # §3.3.1: F_c estimated from the stalled pressure rise
       viscous_friction_n_s_per_m: 1.05e+5         # estimate: f_v "relatively large" (eq 3-3); F_c reached at 1 mm/s
+      viscous_damping_n_s_per_m: 300.0            # estimate: eq 3-4 has no viscous term above 1 mm/s; laminar loss of ~1 m of 3 mm bore line, 128 mu L A_p^2 / (pi D^4) = 180 N s/m (VG32, mu = 0.028 Pa s), plus seal shear. Without it the load is undamped (README, "Bench model")
     valve:                                        # Moog E242 (Table 3.2)
       flow_coefficient_m4_per_s_sqrt_n: 4.89e-8   # Table 3.11 (check: 5.5 L/min at 35 bar per edge, Table 3.2 rates 5 L/min at 70 bar valve drop)
       spool_natural_frequency_rad_s: 942.48       # Table 3.11 (150 Hz)

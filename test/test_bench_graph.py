@@ -46,22 +46,26 @@ def test_every_period_recorded_in_order(bench_run):
 def test_piston_stalls_while_pressure_rises_and_friction_is_recovered(bench_run):
     """Fig 3.19/3.20: stalls under the square wave with the pressure building up.
 
-    For a seal with Coulomb friction F_c (105 N, §3.3.1), the pressure change
-    from stall to breakaway times A_p lies between F_c (from rest) and 2 F_c
-    (reversal, friction swinging from -F_c to +F_c).
+    The pressure change from stall to breakaway times A_p, per friction swing
+    (F_c for a restart, 2 F_c at a reversal), recovers the thesis's 105 N
+    within 15% (§3.3.1); the error-time integral per F_c is within a factor
+    of 2 of the theoretical 8.4e-2 mm s (Paper 1 Table 3, eq 16).
     """
-    from bbh_core.analysis.bench import analyse_bench
+    from bbh_core.analysis.bench import (THESIS_COULOMB_FRICTION_N,
+                                         THESIS_ERROR_TIME_INTEGRAL_THEORY_M_S, analyse_bench)
     from bbh_core.params import load_robot
     robot = load_robot(BBH1)
     area = robot.actuators[0].piston_area_m2
-    fc = robot.actuators[0].coulomb_friction_n
     k, y, p, d, _ = _series(bench_run)
     m = analyse_bench(k * 1e-3, d, y, p, area)
     assert m.stall_count >= 1
     for s in m.stalls:
         assert s.duration_s >= 0.01
         assert s.pressure_rise_pa * s.direction > 0      # pressure builds towards breakaway
-    assert 0.85 * fc <= m.median_friction_estimate_n <= 2.0 * fc * 1.15
+    assert m.median_coulomb_friction_estimate_n == pytest.approx(THESIS_COULOMB_FRICTION_N,
+                                                                 rel=0.15)
+    ratio = m.median_coulomb_error_time_integral_m_s / THESIS_ERROR_TIME_INTEGRAL_THEORY_M_S
+    assert 0.5 <= ratio <= 2.0
 
 
 def test_ros_graph_matches_in_process_run(bench_run):

@@ -49,14 +49,21 @@ def hose_pressure_drop_pa(flow_m3_s: float, loss_coefficient: float) -> float:
 
 
 @njit
-def friction_force_n(velocity_m_s: float, coulomb_n: float, viscous_n_s_per_m: float) -> float:
-    """Seal friction F_f [N] (eqs 3-3, 3-4): F_s = f_v·ẏ saturated at ±F_c."""
+def friction_force_n(velocity_m_s: float, coulomb_n: float, viscous_n_s_per_m: float,
+                     damping_n_s_per_m: float) -> float:
+    """Seal and line friction F_f [N]: F_s = f_v·ẏ saturated at ±F_c (eqs 3-3, 3-4), plus b·ẏ.
+
+    ``viscous_n_s_per_m`` is the thesis's steep low-speed slope f_v; the
+    linear term ``damping_n_s_per_m`` (b) is the viscous part that eq 3-4
+    leaves out (seal shear and laminar line loss), so that the load is
+    damped above the ~mm/s where the Coulomb limit is reached.
+    """
     fs = viscous_n_s_per_m * velocity_m_s
     if fs >= coulomb_n:
-        return coulomb_n
-    if fs <= -coulomb_n:
-        return -coulomb_n
-    return fs
+        fs = coulomb_n
+    elif fs <= -coulomb_n:
+        fs = -coulomb_n
+    return fs + damping_n_s_per_m * velocity_m_s
 
 
 @njit

@@ -216,6 +216,9 @@ def robot_specs(values: Mapping[str, Any]) -> list[ParamSpec]:
            exclusive=False),
         _f('cylinder.viscous_friction_n_s_per_m', 'low-speed friction slope f_v [N s/m] (eq 3-3)',
            0.0),
+        _f('cylinder.viscous_damping_n_s_per_m',
+           'linear viscous friction b [N s/m] added to eq 3-4 (seal shear, laminar line loss)',
+           0.0, exclusive=False),
         _f('valve.flow_coefficient_m4_per_s_sqrt_n', 'valve flow coefficient K_v (Table 3.11)',
            0.0),
         _f('valve.spool_natural_frequency_rad_s', 'spool natural frequency w_v [rad/s]', 0.0),
@@ -310,6 +313,7 @@ class ActuatorParams:
     end_stop_damping_n_s_per_m: float
     coulomb_friction_n: float
     viscous_friction_n_s_per_m: float
+    viscous_damping_n_s_per_m: float
     hose_loss_coefficient: float        # K_h [m^4/s/N^0.5]
     trapped_oil_volume_m3: float
     bulk_modulus_pa: float
@@ -428,6 +432,7 @@ class RobotParams:
                 end_stop_damping_n_s_per_m=v['cylinder.end_stop_damping_n_s_per_m'],
                 coulomb_friction_n=v['cylinder.coulomb_friction_n'],
                 viscous_friction_n_s_per_m=v['cylinder.viscous_friction_n_s_per_m'],
+                viscous_damping_n_s_per_m=v['cylinder.viscous_damping_n_s_per_m'],
                 hose_loss_coefficient=v['hose.loss_coefficient_m4_per_s_sqrt_n'],
                 trapped_oil_volume_m3=v[f'actuators.{n}.trapped_oil_volume_m3'],
                 bulk_modulus_pa=v['hydraulics.bulk_modulus_pa'], valve=valve,

@@ -26,8 +26,8 @@ STATE_FIELDS = ('piston_position_m', 'piston_velocity_m_s', 'spool_position', 's
 
 # Parameter vector layout, one row per actuator.
 (P_AP, P_AA, P_PS, P_PT, P_KV, P_DPREG, P_WV, P_ZV, P_KH, P_VT, P_B, P_HASACC, P_PM, P_VM, P_V0,
- P_N, P_FC, P_FV, P_TRAVEL, P_KSTOP, P_CSTOP, P_M, P_G, P_IRATED, P_UW, P_KMC) = range(26)
-N_PARAMS = 26
+ P_N, P_FC, P_FV, P_TRAVEL, P_KSTOP, P_CSTOP, P_M, P_G, P_IRATED, P_UW, P_KMC, P_BV) = range(27)
+N_PARAMS = 27
 
 #: Outputs computed from the state, one row per actuator.
 OUTPUT_FIELDS = ('piston_pressure_pa', 'valve_flow_m3_s', 'friction_force_n', 'hydraulic_force_n',
@@ -58,6 +58,7 @@ def parameter_matrix(robot: RobotParams) -> np.ndarray:
         else:
             row[P_PM], row[P_VM], row[P_V0], row[P_N] = 1.0, 0.0, 0.0, 1.0
         row[P_FC], row[P_FV] = a.coulomb_friction_n, a.viscous_friction_n_s_per_m
+        row[P_BV] = a.viscous_damping_n_s_per_m
         row[P_TRAVEL] = a.travel_limit_m
         row[P_KSTOP], row[P_CSTOP] = a.end_stop_stiffness_n_per_m, a.end_stop_damping_n_s_per_m
         row[P_M], row[P_G] = robot.rig.load_mass_kg, robot.rig.gravity_m_s2
@@ -78,7 +79,7 @@ def _derivatives(x, p, spool_drive, dx) -> None:
     y, v, xs, xsd, pa = x[S_Y], x[S_V], x[S_X], x[S_XD], x[S_P]
     qa = p[P_AP] * v                                                  # eq 3-2
     pc = pa - hy.hose_pressure_drop_pa(qa, p[P_KH])                   # eq 3-10
-    ff = hy.friction_force_n(v, p[P_FC], p[P_FV])                     # eqs 3-3, 3-4
+    ff = hy.friction_force_n(v, p[P_FC], p[P_FV], p[P_BV])                     # eqs 3-3, 3-4
     fh = hy.hydraulic_force_n(pc, p[P_PS], p[P_AP], p[P_AA], ff)      # eq 3-1
     fstop = hy.end_stop_force_n(y, v, p[P_TRAVEL], p[P_KSTOP], p[P_CSTOP])
     qv = hy.valve_flow_m3_s(xs, pa, p[P_PS], p[P_PT], p[P_KV], p[P_DPREG])  # eq 3-5
@@ -145,7 +146,7 @@ def _outputs(state, params, out) -> None:
         x = state[a]
         p = params[a]
         pc = _piston_pressure(x, p)
-        ff = hy.friction_force_n(x[S_V], p[P_FC], p[P_FV])
+        ff = hy.friction_force_n(x[S_V], p[P_FC], p[P_FV], p[P_BV])
         out[a, O_PC] = pc
         out[a, O_QV] = hy.valve_flow_m3_s(x[S_X], x[S_P], p[P_PS], p[P_PT], p[P_KV], p[P_DPREG])
         out[a, O_FF] = ff

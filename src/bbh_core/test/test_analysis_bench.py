@@ -132,6 +132,10 @@ def test_stall_at_a_reversal_is_flagged():
     t_start = t_stop + 0.05e-3 / slope_m_s
     ramp_part = (t_break - t_start) / (t_break - t_stop)
     assert stall.friction_estimate_n == pytest.approx(2.0 * 105.0 * ramp_part, rel=0.02)
+    # per friction swing: a reversal swings the friction from -F_c to +F_c
+    assert stall.coulomb_friction_estimate_n == pytest.approx(0.5 * stall.friction_estimate_n)
+    assert stall.coulomb_error_time_integral_m_s == pytest.approx(
+        0.5 * abs(stall.error_time_integral_m_s))
     assert stall.start_s == pytest.approx(t_start, abs=3e-3)
     assert stall.end_s == pytest.approx(t_break, abs=3e-3)
     expected = -0.5 * slope_m_s * ((t_break - t_stop) ** 2 - (t_start - t_stop) ** 2)

@@ -79,9 +79,12 @@ def test_empty_accumulator_leaves_only_oil_compliance():
 
 def test_friction_saturates_at_coulomb_level():
     # eqs 3-3, 3-4 with F_c = 105 N (§3.3.1)
-    assert hy.friction_force_n(1e-4, 105.0, 1.05e5) == pytest.approx(10.5)
-    assert hy.friction_force_n(0.5, 105.0, 1.05e5) == 105.0
-    assert hy.friction_force_n(-0.5, 105.0, 1.05e5) == -105.0
+    assert hy.friction_force_n(1e-4, 105.0, 1.05e5, 0.0) == pytest.approx(10.5)
+    assert hy.friction_force_n(0.5, 105.0, 1.05e5, 0.0) == 105.0
+    assert hy.friction_force_n(-0.5, 105.0, 1.05e5, 0.0) == -105.0
+    # the linear viscous term adds b*v on top of the saturated Coulomb part
+    assert hy.friction_force_n(0.5, 105.0, 1.05e5, 300.0) == pytest.approx(105.0 + 150.0)
+    assert hy.friction_force_n(1e-4, 105.0, 1.05e5, 300.0) == pytest.approx(10.5 + 0.03)
 
 
 def test_force_balance_regenerative_circuit():

@@ -12,9 +12,13 @@ def test_static_equilibrium_holds_with_valve_at_null(bbh1):
     p_eq = (bbh1.supply_pressure_pa * a.annulus_area_m2
             + bbh1.rig.load_mass_kg * bbh1.rig.gravity_m_s2) / a.piston_area_m2
     assert plant.state[0, S_P] == pytest.approx(p_eq)
+    speeds = []
     for _ in range(500):
         plant.step_period(np.array([0.0]))
+        speeds.append(abs(plant.state[0, S_V]))
     assert abs(plant.state[0, S_Y]) < 1e-6       # < 1 um, far below the 6 um ADC step
+    # no numerical chatter in the stick regime: RK4 needs h (f_v + b) / M < 2.78
+    assert max(speeds) < 1e-6
     assert plant.piston_pressure_pa()[0] == pytest.approx(p_eq, rel=1e-6)
 
 

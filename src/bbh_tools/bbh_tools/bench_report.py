@@ -129,15 +129,20 @@ def format_summary(metrics: BenchMetrics, extra: Mapping[str, Any] | None = None
     elif reverse:
         lines.append(f'    all stalls are reversals (friction swings by 2 F_c): '
                      f'F_c ~ {_fmt(0.5 * _median(reverse), 4)} N')
-    med_i = metrics.median_error_time_integral_m_s
-    lines.append(f'  median |error-time integral|: {_fmt(med_i * _MM_S_PER_M_S, 3)} mm*s '
-                 f'(thesis: {THESIS_ERROR_TIME_INTEGRAL_THEORY_M_S * _MM_S_PER_M_S:.2g} mm*s '
+    lines.append(f'  Coulomb friction F_c (|dP|*A_p per friction swing, median): '
+                 f'{_fmt(metrics.median_coulomb_friction_estimate_n, 4)} N')
+    lines.append(f'  median |error-time integral|: '
+                 f'{_fmt(metrics.median_error_time_integral_m_s * _MM_S_PER_M_S, 3)} mm*s; '
+                 f'per F_c: {_fmt(metrics.median_coulomb_error_time_integral_m_s * _MM_S_PER_M_S, 3)}'
+                 f' mm*s')
+    med_i = metrics.median_coulomb_error_time_integral_m_s
+    lines.append(f'    (thesis: {THESIS_ERROR_TIME_INTEGRAL_THEORY_M_S * _MM_S_PER_M_S:.2g} mm*s '
                  f'theoretical, Paper 1 Table 3; '
                  f'{THESIS_ERROR_TIME_INTEGRAL_MEASURED_M_S * _MM_S_PER_M_S:.2g} mm*s measured, '
                  'Fig 3.24)')
     if math.isfinite(med_i):
         to_theory = med_i / THESIS_ERROR_TIME_INTEGRAL_THEORY_M_S
         to_measured = med_i / THESIS_ERROR_TIME_INTEGRAL_MEASURED_M_S
-        lines.append(f'    ratio to thesis theory {to_theory:.2f}, '
+        lines.append(f'    per-F_c ratio to thesis theory {to_theory:.2f}, '
                      f'to thesis measurement {to_measured:.2f}')
     return '\n'.join(lines)

@@ -31,6 +31,7 @@ ROBOT = {
     'cylinder.stroke_m': 0.05, 'cylinder.end_stop_margin_m': 0.002,
     'cylinder.end_stop_stiffness_n_per_m': 1.0e6, 'cylinder.end_stop_damping_n_s_per_m': 1.0e3,
     'cylinder.coulomb_friction_n': 105.0, 'cylinder.viscous_friction_n_s_per_m': 1.0e5,
+    'cylinder.viscous_damping_n_s_per_m': 300.0,
     'valve.flow_coefficient_m4_per_s_sqrt_n': 4.89e-8,
     'valve.spool_natural_frequency_rad_s': 942.48, 'valve.spool_damping_ratio': 0.7,
     'valve.backlash_width_a': 0.2, 'valve.rated_current_a': 1.0,

@@ -100,6 +100,9 @@ class Stall:
     the stall moving against ``direction``: the friction force then swings
     from one Coulomb limit to the other, so ``friction_estimate_n`` is ~2 F_c
     (eq 3, Paper 1) instead of ~F_c for a restart in the same direction.
+    ``coulomb_friction_estimate_n`` and ``coulomb_error_time_integral_m_s``
+    divide by that swing (2 for a reversal, 1 otherwise): the Coulomb friction
+    and the error-time integral per F_c of eq 3-15, comparable with §3.3.
     """
 
     start_s: float
@@ -113,6 +116,8 @@ class Stall:
     friction_estimate_n: float
     direction: int
     reversal: bool = False
+    coulomb_friction_estimate_n: float = float('nan')
+    coulomb_error_time_integral_m_s: float = float('nan')
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-float dict with the field names (SI units in the key names)."""
@@ -133,7 +138,9 @@ class BenchMetrics:
 
     ``tracking_*`` are over the analysis window (after ``settle_s``) [m].
     ``median_error_time_integral_m_s`` is the median of |error-time integral|
-    over the stalls [m s]; the medians are NaN when there is no stall.
+    over the stalls [m s]; the ``median_coulomb_*`` figures are the medians of
+    the per-stall values normalised by the friction swing (see :class:`Stall`).
+    The medians are NaN when there is no stall.
     """
 
     tracking_rms_error_m: float
@@ -143,6 +150,8 @@ class BenchMetrics:
     median_friction_estimate_n: float
     median_error_time_integral_m_s: float
     total_stall_time_s: float
+    median_coulomb_friction_estimate_n: float = float('nan')
+    median_coulomb_error_time_integral_m_s: float = float('nan')
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-friendly dict: floats in SI units (NaN becomes ``None``), stalls as dicts."""
@@ -152,6 +161,10 @@ class BenchMetrics:
             'stall_count': int(self.stall_count),
             'median_friction_estimate_n': _json_float(self.median_friction_estimate_n),
             'median_error_time_integral_m_s': _json_float(self.median_error_time_integral_m_s),
+            'median_coulomb_friction_estimate_n':
+                _json_float(self.median_coulomb_friction_estimate_n),
+            'median_coulomb_error_time_integral_m_s':
+                _json_float(self.median_coulomb_error_time_integral_m_s),
             'total_stall_time_s': float(self.total_stall_time_s),
             'stalls': [s.to_dict() for s in self.stalls],
         }
@@ -422,20 +435,26 @@ def analyse_bench(t_s: Any, demand_m: Any, position_m: Any, pressure_pa: Any,
             before = position[max(0, a - 2 * half_window)] - ref_start
             reversal = abs(before) > tolerance_m and (before > 0.0) == (direction > 0)
         integral = float(np.trapezoid(error[seg], t[seg]))
+        swing = 2.0 if reversal else 1.0          # friction goes from -F_c to +F_c at a reversal
         stalls.append(Stall(
             start_s=float(t[k]), end_s=float(t[b]), duration_s=duration,
             mean_error_m=integral / duration, error_time_integral_m_s=integral,
             pressure_start_pa=float(fitted[0]), pressure_end_pa=float(fitted[-1]),
             pressure_rise_pa=rise, friction_estimate_n=abs(rise) * area,  # §3.3.1
-            direction=direction, reversal=reversal))
+            direction=direction, reversal=reversal,
+            coulomb_friction_estimate_n=abs(rise) * area / swing,
+            coulomb_error_time_integral_m_s=abs(integral) / swing))
 
     if stalls:
         med_f = float(np.median([s.friction_estimate_n for s in stalls]))
         med_i = float(np.median([abs(s.error_time_integral_m_s) for s in stalls]))
+        med_cf = float(np.median([s.coulomb_friction_estimate_n for s in stalls]))
+        med_ci = float(np.median([s.coulomb_error_time_integral_m_s for s in stalls]))
     else:
-        med_f = med_i = float('nan')
+        med_f = med_i = med_cf = med_ci = float('nan')
     return BenchMetrics(
         tracking_rms_error_m=rms, tracking_max_error_m=max_abs, stalls=tuple(stalls),
         stall_count=len(stalls), median_friction_estimate_n=med_f,
         median_error_time_integral_m_s=med_i,
-        total_stall_time_s=float(sum(s.duration_s for s in stalls)))
+        total_stall_time_s=float(sum(s.duration_s for s in stalls)),
+        median_coulomb_friction_estimate_n=med_cf, median_coulomb_error_time_integral_m_s=med_ci)
