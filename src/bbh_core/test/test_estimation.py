@@ -1,0 +1,285 @@
+"""Estimator: BBH2 leg kinematics (eqs 4-1..4-4), contact phases and hop events on synthetic hops."""
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from bbh_core.estimation import (ArticulatedLegGeometry, ArticulatedLegKinematics,
+                                 HopperEstimator, LegPhaseDetector, actuator_force_n,
+                                 heel_reference_angle_rad, knee_angle_rad, pitch_from_quaternion)
+from bbh_core.params import ParamsError
+
+KIN = ArticulatedLegKinematics()
+G = 9.81
+DT = 1e-3
+ENCODER_RAD = 2 * math.pi / 8000          # §3.1.3.2: 8000 counts/rev
+POT_M = 20.0 / 65536 / 50.0               # Table 3.10 16-bit ±10 V, Table 3.6 50 V/m
+
+
+# ----------------------------------------------------------------------------- kinematics
+
+def test_reference_pose_thesis_geometry():
+    g = ArticulatedLegGeometry()
+    assert (g.crank_m, g.thigh_m, g.spring_arm_m, g.shank_m) == (0.030, 0.240, 0.075, 0.150)
+    # ABCD is a rectangle at mid-stroke: the knee angle of eq 4-1 is 90 deg
+    assert float(knee_angle_rad(g, 0.0)) == pytest.approx(math.pi / 2, abs=1e-12)
+    # the derived encoder reference angle angle BE'H: foot ⟂ shank in the reference pose
+    assert heel_reference_angle_rad(g) == pytest.approx(math.pi / 2, abs=1e-12)
+    assert float(KIN.spring_displacement_m(0.0, 0.0)) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_small_signal_slopes():
+    h = 1e-7
+    d_eps = (KIN.spring_displacement_m(h, 0.0) - KIN.spring_displacement_m(-h, 0.0)) / (2 * h)
+    d_alpha = (KIN.spring_displacement_m(0.0, h) - KIN.spring_displacement_m(0.0, -h)) / (2 * h)
+    assert d_eps == pytest.approx(0.075 / 0.030, rel=1e-6)      # l_BG / l_BC = 2.5 mm/mm
+    assert d_alpha == pytest.approx(0.075, rel=1e-6)            # l_EF = 75 mm/rad
+
+
+@pytest.mark.parametrize('bend', [1.0, -1.0])
+@pytest.mark.parametrize('thigh_angle', [0.0, -0.8, 2.0])
+def test_equations_match_cartesian_construction(bend, thigh_angle):
+    """Eqs 4-1..4-4 against |F'G| from independently constructed points, over the reach."""
+    lo, hi = KIN.g.actuator_reach_m()
+    for eps in np.linspace(0.9 * lo, 0.9 * hi, 9):
+        for alpha in np.linspace(-0.5, 0.5, 9):
+            pts = KIN.points_m(eps, alpha, thigh_angle, bend)
+            assert np.linalg.norm(pts['D'] - pts['C']) == pytest.approx(0.240 + eps, abs=1e-12)
+            assert np.linalg.norm(pts['B'] - pts['C']) == pytest.approx(0.030, abs=1e-12)
+            assert np.linalg.norm(pts['E'] - pts['F']) == pytest.approx(0.075, abs=1e-12)
+            cart = np.linalg.norm(pts['F'] - pts['G']) - 0.150
+            assert float(KIN.spring_displacement_m(eps, alpha)) == pytest.approx(cart, abs=1e-12)
+            tip = KIN.foot_tip_in_hip_m(eps, alpha, thigh_angle, bend, 0.075, 0.0)[0]
+            np.testing.assert_allclose(tip, pts['F'], atol=1e-12)
+            # the scalar 1 kHz path gives the same spring displacement and foot point
+            ls_fast, fx, fy = KIN.leg_state(eps, alpha, thigh_angle, bend, 0.075, 0.0)
+            assert ls_fast == pytest.approx(cart, abs=1e-12)
+            np.testing.assert_allclose([fx, fy], pts['F'], atol=1e-12)
+
+
+def test_round_trip_heel_angle():
+    eps = np.linspace(-0.02, 0.02, 21)
+    alpha = np.linspace(-0.3, 0.6, 21)
+    ls = KIN.spring_displacement_m(eps, alpha)
+    back = KIN.heel_angle_for_displacement_rad(eps, ls)
+    np.testing.assert_allclose(back, alpha, atol=1e-9)
+    np.testing.assert_allclose(KIN.spring_displacement_m(eps, back), ls, atol=1e-12)
+
+
+def test_geometry_rejects_bad_lengths():
+    with pytest.raises(ValueError, match='crank_m'):
+        ArticulatedLegGeometry(crank_m=0.0)
+
+
+def test_actuator_force_paper3_eq17(bbh1):
+    a = bbh1.actuators[0]
+    # zero force at P_p = P_s A_a / A_p, the regenerative circuit's balance
+    p_u = bbh1.supply_pressure_pa * a.annulus_area_m2 / a.piston_area_m2
+    assert float(actuator_force_n(p_u, a.piston_area_m2, bbh1.supply_pressure_pa,
+                                  a.annulus_area_m2)) == pytest.approx(0.0, abs=1e-9)
+    # 100 bar: 1e7 * 1.13e-4 - 1.6e7 * 0.63e-4 = 1130 - 1008 = 122 N
+    assert float(actuator_force_n(100e5, a.piston_area_m2, bbh1.supply_pressure_pa,
+                                  a.annulus_area_m2)) == pytest.approx(122.0, rel=1e-9)
+
+
+def test_bbh1_gas_spring_stiffness_matches_accumulator_elastance(bbh1):
+    """dF/dl_s at P_m equals A_p^2 E_c with E_c = n P_m / V_m (eq 3-9, Paper 1 Table 3)."""
+    est = HopperEstimator(bbh1, {'estimator.leg_kind': 'telescopic',
+                                 'estimator.leg_actuators': ['leg']})
+    a = bbh1.actuators[0]
+    acc = a.accumulator
+    pm = acc.mean_working_pressure_pa
+    p_u = bbh1.supply_pressure_pa * a.annulus_area_m2 / a.piston_area_m2
+    y = np.zeros(1)
+    assert est.spring_displacement_m(y, np.array([p_u]), None)[0] == pytest.approx(0.0,
+                                                                                     abs=1e-15)
+    dp = 1e3
+    dl = (est.spring_displacement_m(y, np.array([pm + dp]), None)
+          - est.spring_displacement_m(y, np.array([pm - dp]), None))[0]
+    stiffness = a.piston_area_m2 * 2 * dp / dl
+    e_c = acc.adiabatic_index * pm / acc.mean_gas_volume_m3
+    assert stiffness == pytest.approx(a.piston_area_m2 ** 2 * e_c, rel=1e-4)
+
+
+def test_pitch_from_quaternion():
+    # rotation about +y (REP-103: y left) by +0.2 rad pitches the nose down
+    q = (0.0, math.sin(0.1), 0.0, math.cos(0.1))
+    assert pitch_from_quaternion(*q) == pytest.approx(-0.2, abs=1e-12)
+    assert pitch_from_quaternion(0.0, 0.0, math.sin(0.4), math.cos(0.4)) == \
+        pytest.approx(0.0, abs=1e-12)     # yaw only
+
+
+# ----------------------------------------------------------------------------- synthetic hops
+
+def bouncing_mass(duration_s, omega_rad_s=2 * math.pi * 4.0, v_td=0.35, ratio=0.6,
+                  first_td_s=0.15):
+    """Mass on a massless spring leg, no losses: exact stance sinusoid + ballistic flight.
+
+    Returns time [s], foot-spring compression mapped to l_s = ratio * c [m]
+    and the true touchdown / lift-off times.  Stance: c'' = g - w^2 c, c(0) = 0,
+    c'(0) = v_td.  Flight time 2 v_td / g, apex v_td^2 / (2 g).
+    """
+    cs = G / omega_rad_s ** 2
+    amp = math.hypot(cs, v_td / omega_rad_s)
+    phi0 = math.asin(cs / amp)
+    t_stance = (math.pi + 2 * phi0) / omega_rad_s
+    t_flight = 2 * v_td / G
+    t = np.arange(int(round(duration_s / DT))) * DT
+    ls = np.zeros_like(t)
+    tds, los = [], []
+    td = first_td_s
+    while td < duration_s:
+        tds.append(td)
+        los.append(td + t_stance)
+        m = (t >= td) & (t < td + t_stance)
+        ls[m] = ratio * (cs + amp * np.sin(omega_rad_s * (t[m] - td) - phi0))
+        td += t_stance + t_flight
+    ls = np.maximum(ls, 0.0)
+    return t, ls, np.array(tds), np.array(los), t_stance, t_flight
+
+
+def bbh2_values(**over):
+    v = {'estimator.leg_kind': 'articulated',
+         'estimator.leg_actuators': ['left_leg', 'right_leg'],
+         'estimator.hip_actuator': 'hip',
+         'estimator.heel_joints': ['left_heel', 'right_heel'],
+         'estimator.hip_position_in_body_m': [0.0, 0.0],
+         'estimator.thigh_angle_at_mid_rad': -math.pi / 4,
+         'estimator.hip_angle_per_m': 1.0 / 0.05}
+    v.update(over)
+    return v
+
+
+@pytest.fixture
+def bbh2_robot(bbh1):
+    """The bbh1 robot record with the three BBH2 actuator names (hydraulics are irrelevant here)."""
+    a = bbh1.actuators[0]
+    acts = tuple(replace(a, name=n, accumulator=None)
+                 for n in ('left_leg', 'right_leg', 'hip'))
+    return replace(bbh1, actuators=acts)
+
+
+def run_estimator(est, t, eps, alpha, hip=None, pressure=60e5, pitch=None):
+    out = []
+    n = len(t)
+    hip = np.zeros(n) if hip is None else hip
+    for k in range(n):
+        y = np.array([eps[k, 0], eps[k, 1], hip[k]])
+        out.append(est.update(t[k], y, np.full(3, pressure), alpha[k],
+                              0.0 if pitch is None else pitch[k]))
+    return out
+
+
+def synth_bbh2(t, ls, seed=0):
+    """Quantised pot and encoder readings that reproduce l_s with the actuators moving."""
+    rng = np.random.default_rng(seed)
+    eps = np.stack([2e-3 * np.sin(2 * math.pi * 3.0 * t),
+                    2e-3 * np.sin(2 * math.pi * 3.0 * t + 0.3)], axis=1)
+    ls2 = np.stack([ls, ls], axis=1)
+    alpha = KIN.heel_angle_for_displacement_rad(eps, ls2)
+    eps_q = np.round((eps + rng.normal(0, 2 * POT_M, eps.shape)) / POT_M) * POT_M
+    alpha_q = np.round(alpha / ENCODER_RAD) * ENCODER_RAD
+    return eps_q, alpha_q
+
+
+def test_spring_displacement_accuracy_under_sensor_quantisation(bbh2_robot):
+    t, ls, *_ = bouncing_mass(3.0)
+    eps, alpha = synth_bbh2(t, ls)
+    est = HopperEstimator(bbh2_robot, bbh2_values())
+    out = run_estimator(est, t, eps, alpha)
+    ls_hat = np.array([e.spring_displacement_m for e in out])
+    rms = float(np.sqrt(np.mean((ls_hat - ls[:, None]) ** 2)))
+    assert rms < 0.3e-3                 # validation target l_s RMS < 0.3 mm
+    assert rms < 0.1e-3                 # quantisation alone: ~0.06 mm per count
+    assert out[0].average_position_m == pytest.approx(np.mean(eps[0, :2]))
+
+
+def test_touchdown_and_lift_off_within_5ms_no_false_events(bbh2_robot):
+    t, ls, tds, los, t_stance, t_flight = bouncing_mass(4.0)
+    eps, alpha = synth_bbh2(t, ls, seed=1)
+    est = HopperEstimator(bbh2_robot, bbh2_values())
+    out = run_estimator(est, t, eps, alpha)
+    for leg in range(2):
+        evs = [e for o in out for e in o.events if e.leg == leg]
+        td = np.array([e.time_s for e in evs if e.kind == 'touchdown'])
+        lo = np.array([e.time_s for e in evs if e.kind == 'lift_off'])
+        n_lo = np.count_nonzero(los < t[-1] - 0.01)
+        assert len(td) == len(tds) and len(lo) == n_lo       # no false or missed events
+        assert np.max(np.abs(td - tds)) < 5e-3
+        assert np.max(np.abs(lo - los[:n_lo])) < 5e-3
+        # hop figures: stance duration, flight time and ballistic apex height
+        stance = [e.stance_duration_s for e in evs if e.kind == 'lift_off']
+        np.testing.assert_allclose(stance, t_stance, atol=5e-3)
+        apex = [e.apex_height_m for e in evs if e.kind == 'touchdown'][1:]
+        np.testing.assert_allclose(apex, 0.35 ** 2 / (2 * G), rtol=0.10)
+        ft = [e.flight_time_s for e in evs if e.kind == 'touchdown'][1:]
+        np.testing.assert_allclose(ft, t_flight, atol=5e-3)
+    # stance flags agree with the truth except within 5 ms of an event
+    stance_true = ls > 0
+    flags = np.array([o.stance[0] for o in out])
+    edges = np.concatenate([tds, los])
+    near = np.min(np.abs(t[:, None] - edges[None, :]), axis=1) < 5e-3
+    assert np.all(flags[~near] == stance_true[~near])
+    assert out[-1].hop_count == len([x for x in los if x < t[-1] - 0.01])
+
+
+def test_no_events_from_flight_noise_and_impact_chatter():
+    det = LegPhaseDetector(0, on_threshold_m=1e-3, off_threshold_m=0.3e-3, min_phase_s=0.02,
+                           velocity_window_s=0.02, gravity_m_s2=G)
+    rng = np.random.default_rng(3)
+    events = []
+    # 1 s of flight with +-2 encoder counts of noise (0.12 mm), then a chattering touchdown
+    for k in range(1000):
+        ev = det.update(k * DT, abs(rng.normal(0.0, 0.06e-3)))
+        events += [ev] if ev else []
+    assert events == []
+    chatter = [1.5e-3, 0.1e-3, 1.2e-3, 0.2e-3, 2e-3, 3e-3, 4e-3]
+    for i, x in enumerate(chatter):
+        ev = det.update(1.0 + i * DT, x)
+        events += [ev] if ev else []
+    assert [e.kind for e in events] == ['touchdown']
+    assert events[0].time_s == pytest.approx(1.0, abs=2e-3)
+
+
+def test_forward_velocity_at_touchdown(bbh2_robot):
+    """Planar hop: the body moves at v while the foot stays planted; the hip swings the leg."""
+    v_fwd = 0.24                                   # §5.3.2, Fig 5.19: 0.24 m/s forward
+    t, ls, tds, los, *_ = bouncing_mass(2.0)
+    eps = np.zeros((len(t), 2))
+    ls2 = np.stack([ls, ls], axis=1)
+    alpha = KIN.heel_angle_for_displacement_rad(eps, ls2)
+    values = bbh2_values()
+    est = HopperEstimator(bbh2_robot, values)
+    lever = 0.05
+    hip = np.zeros(len(t))
+    for td, lo in zip(tds, los):
+        m = (t >= td) & (t < lo)
+        for k in np.flatnonzero(m):
+            # hip rotation psi keeps the tip's x at x0 - v (t - t_mid)
+            f0 = est.kin.foot_tip_in_hip_m(0.0, alpha[k, 0], -math.pi / 4, 1.0, 0.075, 0.0)[0]
+            r, a0 = math.hypot(*f0), math.atan2(f0[1], f0[0])
+            x = -v_fwd * (t[k] - 0.5 * (td + lo))
+            psi = -math.acos(x / r) - a0
+            hip[k] = psi * lever
+    out = run_estimator(est, t, eps, alpha, hip=hip)
+    lifts = [e for o in out for e in o.events if e.kind == 'lift_off' and e.leg == 0]
+    assert len(lifts) >= 2
+    for e in lifts:
+        assert e.touchdown_velocity_m_s == pytest.approx(v_fwd, abs=0.03)
+
+
+def test_estimator_rejects_bad_configuration(bbh2_robot):
+    with pytest.raises(ParamsError, match='leg_actuators.*nope.*left_leg, right_leg, hip'):
+        HopperEstimator(bbh2_robot, bbh2_values(**{'estimator.leg_actuators': ['nope']}))
+    with pytest.raises(ParamsError, match='heel_joints'):
+        HopperEstimator(bbh2_robot, bbh2_values(**{'estimator.heel_joints': ['x']}))
+    with pytest.raises(ParamsError, match='off_threshold_m'):
+        HopperEstimator(bbh2_robot, bbh2_values(**{'estimator.off_threshold_m': 2e-3}))
+    with pytest.raises(ParamsError, match='telescopic legs need an accumulator'):
+        HopperEstimator(bbh2_robot, bbh2_values(**{'estimator.leg_kind': 'telescopic'}))
+    est = HopperEstimator(bbh2_robot, bbh2_values())
+    with pytest.raises(ValueError, match='non-finite'):
+        est.update(0.0, np.array([0.0, math.nan, 0.0]), np.zeros(3), np.zeros(2))
+    with pytest.raises(ValueError, match='heel'):
+        est.update(0.0, np.zeros(3), np.zeros(3), None)
