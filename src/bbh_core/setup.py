@@ -21,5 +21,8 @@ setup(
         'console_scripts': [
 
         ],
+        'bbh.controllers': [
+            'pi_position = bbh_core.control.pi:PiPositionController',
+        ],
     },
 )

@@ -55,15 +55,43 @@ class PiPositionController:
         self.last_demand_m = np.zeros(n_actuators)
 
     @classmethod
-    def from_values(cls, values: Mapping[str, Any], n_actuators: int,
-                    control_period_s: float) -> 'PiPositionController':
-        """Build from flat parameters (``pi_position.*``, ``demand.*``)."""
+    def specs(cls, prefix: str = 'pi_position') -> list[ParamSpec]:
+        """Parameter schema (controller interface, bbh_core.control.base)."""
+        return pi_specs(prefix)
+
+    @classmethod
+    def from_values(cls, values: Mapping[str, Any], robot,
+                    control_period_s: float | None = None) -> 'PiPositionController':
+        """Build from flat parameters (``pi_position.*``, ``demand.*``).
+
+        ``robot`` is a RobotParams (controller interface); the older form
+        ``from_values(values, n_actuators, control_period_s)`` still works.
+        """
+        if control_period_s is None:
+            n_actuators, control_period_s = len(robot.actuators), robot.control_period_s
+        else:
+            n_actuators = robot
         sub = {k: v for k, v in values.items() if k.split('.')[0] in ('pi_position', 'demand')}
         v = validate(sub, pi_specs())
         demand = make_demand(v)
         return cls(n_actuators, v['pi_position.kp_per_m'], v['pi_position.ki_per_s_m'],
                    v['pi_position.output_limit'], v['pi_position.anti_windup_time_constant_s'],
                    [demand] * n_actuators, control_period_s)
+
+    def initialise_from(self, last_drive: np.ndarray, state, t_s: float) -> None:
+        """Bumpless start: set the integral so that ``update(state, t_s)`` returns ``last_drive``.
+
+        Exact while |last_drive| is inside ``output_limit`` and K_i > 0; with
+        K_i = 0 the integral cannot hold an offset and stays zero.
+        """
+        demand = np.array([d(t_s) for d in self.demands])
+        error = demand - np.asarray(state.piston_position_m, dtype=float)
+        target = np.clip(np.asarray(last_drive, dtype=float), -self.output_limit,
+                         self.output_limit)
+        if self.ki_per_s_m > 0.0:
+            self.integral_m_s = (target - self.kp_per_m * error) / self.ki_per_s_m
+        else:
+            self.integral_m_s = np.zeros_like(error)
 
     def reset(self) -> None:
         self.integral_m_s[:] = 0.0
