@@ -12,6 +12,9 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ValveCommand.msg"
   "msg/HwState.msg"
   "msg/PlantState.msg"
+  "msg/HopEvent.msg"
+  "msg/HopperState.msg"
+  "srv/SwitchController.srv"
   DEPENDENCIES std_msgs sensor_msgs
 )
 

@@ -3,7 +3,7 @@
 <package format="3">
   <name>bbh_msgs</name>
   <version>0.1.0</version>
-  <description>Interfaces of the Bath Bipedal Hopper stack: DAQ-level samples and commands, SI hardware state, valve commands and simulator ground truth.</description>
+  <description>Interfaces of the Bath Bipedal Hopper stack: DAQ-level samples and commands, SI hardware state, valve commands, simulator ground truth, estimated hopper state and the controller-switching service.</description>
   <maintainer email="bbh@example.org">bbh developers</maintainer>
   <license>Apache-2.0</license>
 

@@ -1,0 +1,30 @@
+# Estimated hopper state of one control period (bbh_core.estimation.HopperEstimate).
+# Published by the estimator node for each HwState; the controller node can run on it.
+std_msgs/Header header
+uint64 period_index
+string[] actuator_names
+float64[] piston_position_m        # per actuator, 0 at mid-stroke, + = extension
+float64[] piston_velocity_m_s      # per actuator, filtered derivative
+float64[] piston_pressure_pa       # per actuator, full-piston side
+float64[] actuator_force_n         # per actuator, P_p A_p - P_s A_a (Paper 3 eq 17)
+string[] leg_names                 # leg actuators, in leg order
+float64[] spring_displacement_m    # per leg, l_s (BBH2 eqs 4-1..4-4; BBH1 accumulator gas)
+float64[] spring_velocity_m_s      # per leg
+bool[] stance                      # per leg, true = foot loaded
+float64[] foot_x_m                 # per leg, foot tip relative to the body CoG, world frame, forward
+float64[] foot_y_m                 # per leg, same, up
+float64 average_position_m         # mean leg actuator position y_a (§4.3.1)
+float64 roll_position_m            # roll position y_r = first leg - second leg (§4.3.1)
+float64 average_velocity_m_s
+float64 roll_velocity_m_s
+float64 virtual_leg_length_m       # body CoG to the mean foot tip (§5.3.2)
+float64 virtual_leg_angle_rad      # from the downward vertical, + = foot ahead of the CoG
+float64 body_pitch_rad             # nose-up positive, from the IMU (0 without one)
+uint32 hop_count                   # completed stances (fewest over the legs)
+float64 last_touchdown_s           # latest hop figures, NaN until known
+float64 last_lift_off_s
+float64 last_stance_duration_s
+float64 last_flight_time_s
+float64 last_apex_height_m
+float64 last_touchdown_velocity_m_s
+HopEvent[] events                  # events decided in this period
