@@ -14,12 +14,13 @@ setup(
     zip_safe=True,
     maintainer='bbh developers',
     maintainer_email='bbh@example.org',
-    description='Controller node running bbh_core controllers on hardware state.',
+    description='Generic controller node (controllers from the bbh.controllers entry points, run-time switching) and the hopper state estimator node.',
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
             'controller_node = bbh_control.controller_node:main',
+            'estimator_node = bbh_control.estimator_node:main',
         ],
     },
 )

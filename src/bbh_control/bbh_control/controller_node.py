@@ -1,4 +1,17 @@
-"""Controller node: runs a bbh_core controller on hardware state, one command per period."""
+"""Generic controller node: loads bbh_core controllers by name, one command per state period.
+
+The controller is found by name in the ``bbh.controllers`` entry-point group
+(:mod:`bbh_core.control.registry`), so any installed package can add one.
+The parameters of the starting controller and of every controller listed in
+``switchable_controllers`` are declared at start-up as one schema; the service
+``/bbh/control/switch_controller`` (bbh_msgs/srv/SwitchController) switches
+between them bumplessly at the next period.
+
+Input ``hw_state``: answers each bbh_msgs/HwState (BBH1 bench graph);
+``hopper_state``: answers each bbh_msgs/HopperState from the estimator node,
+whose estimate the controller receives as ``state.hopper``.  Either way every
+state message gets exactly one ValveCommand with its period index (lock-step).
+"""
 from __future__ import annotations
 
 import sys
@@ -9,60 +22,114 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from bbh_core.control.pi import PiPositionController, pi_specs
-from bbh_core.daq import MeasuredState
+from bbh_core.control.base import ControlInputBuilder, control_input_from_estimate
+from bbh_core.control.registry import ControllerSwitcher
 from bbh_core.params import ParamSpec, ParamsError, validate
-from bbh_msgs.msg import HwState, ValveCommand
+from bbh_msgs.msg import HopperState, HwState, ValveCommand
+from bbh_msgs.srv import SwitchController
 from bbh_tools import node_support as ns
 
-CONTROLLERS = {'pi_position': (PiPositionController, pi_specs)}
+from .conversions import estimate_from_msg
 
 NODE_SPECS = [
-    ParamSpec('controller', 'str', 'controller to run', default='pi_position'),
+    ParamSpec('controller', 'str', 'controller to start with (entry-point group bbh.controllers)',
+              default='pi_position'),
+    ParamSpec('switchable_controllers', 'str[]',
+              'further controllers declared at start-up that the switch service may select',
+              default=[]),
+    ParamSpec('input', 'str', 'state to answer: hw_state (bbh_hw) or hopper_state (estimator)',
+              default='hw_state', choices=('hw_state', 'hopper_state')),
+    ParamSpec('velocity_cutoff_hz', 'float',
+              'low-pass cut-off of the piston velocity derived from hw_state [Hz]',
+              default=50.0, minimum=0.0, exclusive_minimum=True),
 ]
 
 
 class ControllerNode(Node):
-    """Turns each HwState into one ValveCommand for the same period."""
+    """Turns each state message into one ValveCommand for the same period."""
 
-    def __init__(self):
-        super().__init__('bbh_controller')
+    def __init__(self, **node_kwargs):
+        super().__init__('bbh_controller', **node_kwargs)
         self.robot, robot_keys = ns.declare_robot(self)
         values = validate(ns.declare_schema(self, NODE_SPECS), NODE_SPECS)
-        name = values['controller']
-        if name not in CONTROLLERS:
-            raise ParamsError('controller', f'unknown controller {name!r}; available: '
-                                            f'{", ".join(sorted(CONTROLLERS))}')
-        cls, specs_fn = CONTROLLERS[name]
-        specs = specs_fn()
+        initial = values['controller']
+        switchable = list(values['switchable_controllers'])
+        specs = ControllerSwitcher.schema(switchable, initial)
         ctrl_values = validate(ns.declare_schema(self, specs), specs)
         ns.reject_unknown_overrides(self, robot_keys | {s.name for s in NODE_SPECS + specs})
-        self.controller = cls.from_values(ctrl_values, len(self.robot.actuators),
-                                          self.robot.control_period_s)
+        self.switcher = ControllerSwitcher(switchable, initial, ctrl_values, self.robot)
+        self.builder = ControlInputBuilder(self.robot, values['velocity_cutoff_hz'])
         self.names = list(self.robot.actuator_names)
+        self.dt_s = self.robot.control_period_s
+        self.null_drive = [0.0] * len(self.names)
+        self.faults = 0
         qos = ns.lockstep_qos()
         self.command_pub = self.create_publisher(ValveCommand, ns.TOPIC_VALVE_COMMAND, qos)
         self.reference_pub = self.create_publisher(JointState, ns.TOPIC_REFERENCE, qos)
-        self.state_sub = self.create_subscription(HwState, ns.TOPIC_HW_STATE, self._on_state,
-                                                  qos)
-        self.get_logger().info(f'controller {name} on {self.names}')
+        if values['input'] == 'hw_state':
+            self.state_sub = self.create_subscription(HwState, ns.TOPIC_HW_STATE,
+                                                      self._on_hw_state, qos)
+        else:
+            self.state_sub = self.create_subscription(HopperState, ns.TOPIC_HOPPER_STATE,
+                                                      self._on_hopper_state, qos)
+        self.switch_srv = self.create_service(SwitchController, ns.SERVICE_SWITCH_CONTROLLER,
+                                              self._on_switch)
+        self.get_logger().info(f'controller {initial} on {self.names} from {values["input"]}; '
+                               f'switchable: {", ".join(self.switcher.names)}')
 
-    def _on_state(self, msg: HwState) -> None:
-        measured = MeasuredState(np.asarray(msg.joints.position, dtype=float),
-                                 np.array([p.fluid_pressure for p in msg.pressures]))
-        t_s = msg.period_index * self.robot.control_period_s
-        drive = self.controller.update(measured, t_s)
+    def _on_hw_state(self, msg: HwState) -> None:
+        try:
+            state = self.builder.build(msg.joints.position,
+                                       [p.fluid_pressure for p in msg.pressures])
+        except ValueError as exc:
+            self._answer(msg.header.stamp, msg.period_index, None, exc)
+            return
+        self._answer(msg.header.stamp, msg.period_index, state)
+
+    def _on_hopper_state(self, msg: HopperState) -> None:
+        t_s = msg.period_index * self.dt_s
+        state = control_input_from_estimate(estimate_from_msg(msg, t_s))
+        self._answer(msg.header.stamp, msg.period_index, state)
+
+    def _answer(self, stamp, period_index: int, state, error=None) -> None:
+        """Publish exactly one command for this period: the drive, or null on any error."""
+        drive = self.null_drive
+        if error is None:
+            try:
+                drive = self.switcher.update(state, period_index * self.dt_s).tolist()
+            except ValueError as exc:
+                error = exc
+        if error is not None:
+            self.faults += 1
+            self.get_logger().error(f'period {period_index}: {error}; null drive sent '
+                                    f'({self.faults} faults)')
         cmd = ValveCommand()
-        cmd.header.stamp = msg.header.stamp
-        cmd.period_index = msg.period_index
+        cmd.header.stamp = stamp
+        cmd.period_index = period_index
         cmd.names = self.names
-        cmd.drive = drive.tolist()
+        cmd.drive = drive
         self.command_pub.publish(cmd)
-        ref = JointState()
-        ref.header.stamp = msg.header.stamp
-        ref.name = self.names
-        ref.position = np.asarray(self.controller.last_demand_m, dtype=float).tolist()
-        self.reference_pub.publish(ref)
+        demand = getattr(self.switcher.active, 'last_demand_m', None)
+        if demand is not None:
+            ref = JointState()
+            ref.header.stamp = stamp
+            ref.name = self.names
+            ref.position = np.asarray(demand, dtype=float).tolist()
+            self.reference_pub.publish(ref)
+
+    def _on_switch(self, request, response):
+        try:
+            response.previous = self.switcher.request_switch(request.name)
+            response.success = True
+            response.message = (f'switching {response.previous} -> {request.name} at the next '
+                                'period (bumpless)')
+            self.get_logger().info(response.message)
+        except KeyError as exc:
+            response.previous = self.switcher.active_name
+            response.success = False
+            response.message = str(exc.args[0])
+            self.get_logger().warning(response.message)
+        return response
 
 
 def main(args=None) -> None:

@@ -69,8 +69,10 @@ def declare_schema(node, specs: Iterable[ParamSpec]) -> dict[str, Any]:
         descriptor = ParameterDescriptor(
             name=spec.name, type=_ros_type(spec), description=spec.description,
             read_only=spec.read_only)
+        # an empty-list default has no element type for rclpy: declare by type instead
+        empty_list = isinstance(spec.default, (list, tuple)) and not spec.default
         try:
-            if spec.default is None:
+            if spec.default is None or empty_list:
                 param = node.declare_parameter(spec.name, Parameter.Type(_ros_type(spec)),
                                                descriptor)
             else:
@@ -79,7 +81,11 @@ def declare_schema(node, specs: Iterable[ParamSpec]) -> dict[str, Any]:
         except InvalidParameterTypeException as exc:
             raise ParamsError(spec.name, f'wrong type: {exc}') from None
         except ParameterUninitializedException:
-            raise ParamsError(spec.name, 'missing from the params file') from None
+            if not empty_list:
+                raise ParamsError(spec.name, 'missing from the params file') from None
+            value = []
+        if value is None and empty_list:
+            value = []
         if value is None:
             raise ParamsError(spec.name, 'missing from the params file')
         if isinstance(value, (list, tuple)) or type(value).__name__ == 'array':
@@ -145,3 +151,6 @@ TOPIC_PLANT_STATE = '/bbh/sim/plant_state'
 TOPIC_HW_STATE = '/bbh/hw/state'
 TOPIC_VALVE_COMMAND = '/bbh/control/valve_command'
 TOPIC_REFERENCE = '/bbh/control/reference'
+TOPIC_HOPPER_STATE = '/bbh/estimation/hopper_state'
+TOPIC_IMU = '/bbh/hw/imu'
+SERVICE_SWITCH_CONTROLLER = '/bbh/control/switch_controller'

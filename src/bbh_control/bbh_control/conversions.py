@@ -1,0 +1,75 @@
+"""Field-by-field copies between bbh_core estimation objects and bbh_msgs messages (no physics)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from bbh_core.estimation import HopEvent, HopperEstimate
+from bbh_msgs.msg import HopEvent as HopEventMsg
+from bbh_msgs.msg import HopperState
+
+_EVENT_FIELDS = ('flight_time_s', 'apex_height_m', 'touchdown_time_s', 'stance_duration_s',
+                 'touchdown_velocity_m_s')
+_LAST_FIELDS = ('last_touchdown_s', 'last_lift_off_s', 'last_stance_duration_s',
+                'last_flight_time_s', 'last_apex_height_m', 'last_touchdown_velocity_m_s')
+
+
+def estimate_to_msg(est: HopperEstimate, period_index: int, stamp, actuator_names,
+                    leg_names) -> HopperState:
+    """HopperState message of one estimate."""
+    m = HopperState()
+    m.header.stamp = stamp
+    m.period_index = period_index
+    m.actuator_names = list(actuator_names)
+    m.piston_position_m = est.piston_position_m.tolist()
+    m.piston_velocity_m_s = est.piston_velocity_m_s.tolist()
+    m.piston_pressure_pa = est.piston_pressure_pa.tolist()
+    m.actuator_force_n = est.actuator_force_n.tolist()
+    m.leg_names = list(leg_names)
+    m.spring_displacement_m = est.spring_displacement_m.tolist()
+    m.spring_velocity_m_s = est.spring_velocity_m_s.tolist()
+    m.stance = [bool(s) for s in est.stance]
+    m.foot_x_m = est.foot_position_m[:, 0].tolist()
+    m.foot_y_m = est.foot_position_m[:, 1].tolist()
+    m.average_position_m = est.average_position_m
+    m.roll_position_m = est.roll_position_m
+    m.average_velocity_m_s = est.average_velocity_m_s
+    m.roll_velocity_m_s = est.roll_velocity_m_s
+    m.virtual_leg_length_m = est.virtual_leg_length_m
+    m.virtual_leg_angle_rad = est.virtual_leg_angle_rad
+    m.body_pitch_rad = est.body_pitch_rad
+    m.hop_count = int(est.hop_count)
+    for f in _LAST_FIELDS:
+        setattr(m, f, float(getattr(est, f)))
+    for ev in est.events:
+        e = HopEventMsg(kind=ev.kind, leg=ev.leg, time_s=ev.time_s,
+                        detected_time_s=ev.detected_time_s)
+        for f in _EVENT_FIELDS:
+            setattr(e, f, float(getattr(ev, f)))
+        m.events.append(e)
+    return m
+
+
+def estimate_from_msg(m: HopperState, time_s: float) -> HopperEstimate:
+    """HopperEstimate carried by a HopperState message (for controllers)."""
+    events = tuple(HopEvent(e.kind, e.leg, e.time_s, e.detected_time_s,
+                            **{f: getattr(e, f) for f in _EVENT_FIELDS}) for e in m.events)
+    return HopperEstimate(
+        time_s=time_s,
+        piston_position_m=np.asarray(m.piston_position_m, dtype=float),
+        piston_velocity_m_s=np.asarray(m.piston_velocity_m_s, dtype=float),
+        piston_pressure_pa=np.asarray(m.piston_pressure_pa, dtype=float),
+        actuator_force_n=np.asarray(m.actuator_force_n, dtype=float),
+        spring_displacement_m=np.asarray(m.spring_displacement_m, dtype=float),
+        spring_velocity_m_s=np.asarray(m.spring_velocity_m_s, dtype=float),
+        average_position_m=m.average_position_m, roll_position_m=m.roll_position_m,
+        average_velocity_m_s=m.average_velocity_m_s, roll_velocity_m_s=m.roll_velocity_m_s,
+        stance=np.asarray(m.stance, dtype=bool),
+        foot_position_m=np.stack([np.asarray(m.foot_x_m, dtype=float),
+                                  np.asarray(m.foot_y_m, dtype=float)], axis=-1),
+        virtual_leg_length_m=m.virtual_leg_length_m,
+        virtual_leg_angle_rad=m.virtual_leg_angle_rad, body_pitch_rad=m.body_pitch_rad,
+        hop_count=m.hop_count, events=events,
+        **{f: (getattr(m, f) if math.isfinite(getattr(m, f)) else math.nan)
+           for f in _LAST_FIELDS})

@@ -1,0 +1,123 @@
+"""Estimator node: bbh_hw state (+ IMU) -> bbh_msgs/HopperState, one per HwState period.
+
+Thin wrapper around :class:`bbh_core.estimation.HopperEstimator`: actuator
+positions are read from ``HwState.joints`` by actuator name, heel encoder
+angles by the names in ``estimator.heel_joints``, piston pressures from
+``HwState.pressures`` (actuator order); the body pitch comes from the latest
+sensor_msgs/Imu on ``imu_topic`` when ``use_imu`` is true.
+"""
+from __future__ import annotations
+
+import sys
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import Imu
+
+from bbh_core.estimation import HopperEstimator, estimator_specs, pitch_from_quaternion
+from bbh_core.params import ParamSpec, ParamsError, validate
+from bbh_msgs.msg import HopperState, HwState
+from bbh_tools import node_support as ns
+
+from .conversions import estimate_to_msg
+
+NODE_SPECS = [
+    ParamSpec('use_imu', 'bool', 'take the body pitch from the IMU (false: pitch 0, e.g. the '
+              'vertical rig)', default=False),
+    ParamSpec('imu_topic', 'str', 'sensor_msgs/Imu topic of the body IMU', default=ns.TOPIC_IMU),
+]
+
+
+class EstimatorNode(Node):
+    """Answers each HwState with the HopperState of the same period."""
+
+    def __init__(self, **node_kwargs):
+        super().__init__('bbh_estimator', **node_kwargs)
+        self.robot, robot_keys = ns.declare_robot(self)
+        self.values = validate(ns.declare_schema(self, NODE_SPECS), NODE_SPECS)
+        specs = estimator_specs()
+        est_values = validate(ns.declare_schema(self, specs), specs)
+        ns.reject_unknown_overrides(self, robot_keys | {s.name for s in NODE_SPECS + specs})
+        self.estimator = HopperEstimator(self.robot, est_values)
+        self.names = list(self.robot.actuator_names)
+        self.leg_names = [self.names[i] for i in self.estimator.leg_index]
+        self.dt_s = self.robot.control_period_s
+        self.pitch_rad = 0.0
+        self._joint_names: list[str] | None = None
+        self._pos_idx: list[int] = []
+        self._heel_idx: list[int] = []
+        self.errors = 0
+        qos = ns.lockstep_qos()
+        self.state_pub = self.create_publisher(HopperState, ns.TOPIC_HOPPER_STATE, qos)
+        self.state_sub = self.create_subscription(HwState, ns.TOPIC_HW_STATE, self._on_state, qos)
+        if self.values['use_imu']:
+            self.imu_sub = self.create_subscription(Imu, self.values['imu_topic'], self._on_imu,
+                                                    qos)
+        self.get_logger().info(f'{self.estimator.leg_kind} legs {self.leg_names}, '
+                               f'imu {"on " + self.values["imu_topic"] if self.values["use_imu"] else "off"}')
+
+    def _on_imu(self, msg: Imu) -> None:
+        q = msg.orientation
+        self.pitch_rad = pitch_from_quaternion(q.x, q.y, q.z, q.w)
+
+    def _index_joints(self, names: list[str]) -> None:
+        """Map actuator and heel-encoder names to JointState indices (on a name change only)."""
+        missing = [n for n in self.names if n not in names]
+        heel = list(self.estimator.heel_joints) if self.estimator.needs_heel_angles else []
+        missing += [n for n in heel if n not in names]
+        if missing:
+            raise ValueError(f'HwState joints {names} lack {missing}')
+        self._pos_idx = [names.index(n) for n in self.names]
+        self._heel_idx = [names.index(n) for n in heel]
+        self._joint_names = names
+
+    def _on_state(self, msg: HwState) -> None:
+        try:
+            names = list(msg.joints.name)
+            if names != self._joint_names:
+                self._index_joints(names)
+            pos = msg.joints.position
+            est = self.estimator.update(
+                msg.period_index * self.dt_s, [pos[i] for i in self._pos_idx],
+                [p.fluid_pressure for p in msg.pressures],
+                [pos[i] for i in self._heel_idx] if self._heel_idx else None, self.pitch_rad)
+        except ValueError as exc:
+            # no estimate for this period: the controller does not answer and bbh_hw's
+            # watchdog puts the valves to null
+            self.errors += 1
+            self.get_logger().error(f'period {msg.period_index}: {exc} ({self.errors} errors)')
+            return
+        self.state_pub.publish(estimate_to_msg(est, msg.period_index, msg.header.stamp,
+                                               self.names, self.leg_names))
+        for ev in est.events:
+            self.get_logger().debug(f'{ev.kind} leg {ev.leg} at {ev.time_s:.4f} s')
+
+
+def main(args=None) -> None:
+    try:
+        ns.require_localhost_discovery()
+    except ns.LoopbackRequiredError as exc:
+        ns.fatal(str(exc))
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = EstimatorNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except ParamsError as exc:
+        print(f'[bbh] error: {exc}', file=sys.stderr, flush=True)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    sys.exit(code)
+
+
+if __name__ == '__main__':
+    main()
