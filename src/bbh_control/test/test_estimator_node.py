@@ -33,7 +33,9 @@ def bbh2_like_params(tmp_path, **estimator):
                         valve_channels=[0, 1, 2])
     est = {'leg_kind': 'articulated', 'leg_actuators': ['left_leg', 'right_leg'],
            'hip_actuator': 'hip', 'heel_joints': ['left_heel', 'right_heel'],
-           'thigh_angle_at_mid_rad': -math.pi / 4, 'hip_angle_per_m': 20.0}
+           'thigh_angle_at_mid_rad': -math.pi / 4,
+           'hip_base_point_m': [0.21213, -0.12728], 'hip_rod_point_m': [0.0, 0.06],
+           'hip_mid_stroke_length_m': 0.24}
     est.update(estimator)
     doc = {'/**': doc['/**'], 'bbh_estimator': {'ros__parameters': {'use_imu': True,
                                                                        'estimator': est}}}

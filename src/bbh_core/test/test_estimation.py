@@ -102,6 +102,25 @@ def test_bbh1_gas_spring_stiffness_matches_accumulator_elastance(bbh1):
     assert stiffness == pytest.approx(a.piston_area_m2 ** 2 * e_c, rel=1e-4)
 
 
+def test_hip_crank_round_trip_and_lever():
+    from bbh_core.estimation.kinematics import HipCrank
+    phi0 = -math.pi / 4
+    base = [0.24 * math.cos(phi0) - 0.06 * math.sin(phi0),
+            0.24 * math.sin(phi0) + 0.06 * math.cos(phi0)]
+    crank = HipCrank(base, [0.0, 0.06], 0.24, phi0)
+    assert abs(crank.mid_error_m) < 1e-5
+    # cylinder perpendicular to the 60 mm crank at mid-stroke: 1/0.06 rad per m
+    h = 1e-6
+    assert (crank.thigh_angle_rad(h) - crank.thigh_angle_rad(-h)) / (2 * h) == \
+        pytest.approx(1 / 0.06, rel=1e-3)
+    for y in np.linspace(-0.035, 0.035, 15):
+        phi = crank.thigh_angle_rad(y)
+        assert crank.length_m(phi) - 0.24 == pytest.approx(y, abs=1e-10)
+    # 35 mm of stroke turns the thigh by about asin(35/60) (crank perpendicular at mid)
+    assert crank.thigh_angle_rad(0.035) - phi0 == pytest.approx(math.asin(0.035 / 0.06),
+                                                                 rel=0.1)
+
+
 def test_pitch_from_quaternion():
     # rotation about +y (REP-103: y left) by +0.2 rad pitches the nose down
     q = (0.0, math.sin(0.1), 0.0, math.cos(0.1))
@@ -146,7 +165,11 @@ def bbh2_values(**over):
          'estimator.heel_joints': ['left_heel', 'right_heel'],
          'estimator.hip_position_in_body_m': [0.0, 0.0],
          'estimator.thigh_angle_at_mid_rad': -math.pi / 4,
-         'estimator.hip_angle_per_m': 1.0 / 0.05}
+         # hip crank: 60 mm pin on the thigh, cylinder along the thigh at mid-stroke
+         'estimator.hip_base_point_m': [0.21213, -0.12728],    # config/bbh2.yaml (mech)
+         'estimator.hip_rod_point_m': [0.0, 0.06],
+         'estimator.foot_tip_along_foot_m': -0.2135,                 # config/bbh2.yaml toe
+         'estimator.hip_mid_stroke_length_m': 0.24}
     v.update(over)
     return v
 
@@ -251,22 +274,32 @@ def test_forward_velocity_at_touchdown(bbh2_robot):
     alpha = KIN.heel_angle_for_displacement_rad(eps, ls2)
     values = bbh2_values()
     est = HopperEstimator(bbh2_robot, values)
-    lever = 0.05
     hip = np.zeros(len(t))
     for td, lo in zip(tds, los):
         m = (t >= td) & (t < lo)
         for k in np.flatnonzero(m):
             # hip rotation psi keeps the tip's x at x0 - v (t - t_mid)
-            f0 = est.kin.foot_tip_in_hip_m(0.0, alpha[k, 0], -math.pi / 4, 1.0, 0.075, 0.0)[0]
+            f0 = est.kin.foot_tip_in_hip_m(0.0, alpha[k, 0], -math.pi / 4, 1.0, -0.2135, 0.0)[0]
             r, a0 = math.hypot(*f0), math.atan2(f0[1], f0[0])
             x = -v_fwd * (t[k] - 0.5 * (td + lo))
             psi = -math.acos(x / r) - a0
-            hip[k] = psi * lever
+            hip[k] = est.hip_crank.length_m(-math.pi / 4 + psi) - 0.24
+    # sensors: 16-bit pot on the hip actuator, 8000-count heel encoders
+    rng = np.random.default_rng(5)
+    hip = np.round((hip + rng.normal(0, 2 * POT_M, hip.shape)) / POT_M) * POT_M
+    alpha = np.round(alpha / ENCODER_RAD) * ENCODER_RAD
     out = run_estimator(est, t, eps, alpha, hip=hip)
     lifts = [e for o in out for e in o.events if e.kind == 'lift_off' and e.leg == 0]
     assert len(lifts) >= 2
     for e in lifts:
         assert e.touchdown_velocity_m_s == pytest.approx(v_fwd, abs=0.03)
+    # the virtual leg: CoG (here at the hip) to the toe, angle from the downward vertical
+    mid = out[int(0.5 * (tds[0] + los[0]) / DT)]
+    assert mid.virtual_leg_angle_rad == pytest.approx(0.0, abs=0.01)   # toe below the CoG
+    early = out[int(tds[0] / DT) + 3]
+    assert early.virtual_leg_angle_rad > 0.02          # foot ahead of the CoG at touchdown
+    toe = mid.foot_position_m[0]
+    assert mid.virtual_leg_length_m == pytest.approx(math.hypot(*toe), rel=1e-12)
 
 
 def test_estimator_rejects_bad_configuration(bbh2_robot):
@@ -283,3 +316,26 @@ def test_estimator_rejects_bad_configuration(bbh2_robot):
         est.update(0.0, np.array([0.0, math.nan, 0.0]), np.zeros(3), np.zeros(2))
     with pytest.raises(ValueError, match='heel'):
         est.update(0.0, np.zeros(3), np.zeros(3), None)
+
+
+def test_bbh2_estimator_config_fragment(bbh2_robot):
+    """config/estimator_bbh2.yaml: every value sourced, accepted, and the toe below the CoG."""
+    import pathlib
+    import re
+    from bbh_core.params import load_params_file
+    path = pathlib.Path(__file__).resolve().parents[3] / 'config' / 'estimator_bbh2.yaml'
+    section = path.read_text().split('\nbbh_controller:')[0].split('estimator:\n', 1)[1]
+    for line in section.splitlines():
+        m = re.match(r'^\s+([a-z_0-9]+):\s+(\S.*)$', line)
+        if m:
+            assert re.search(r'Table|eq |§|Paper|Fig|estimate', m.group(2).split('#', 1)[1]), line
+    values = load_params_file(path)['bbh_estimator']
+    est = HopperEstimator(bbh2_robot, {k: v for k, v in values.items()
+                                       if k.startswith('estimator.')})
+    assert est.heel_joints == ('left_ankle', 'right_ankle')
+    # §4.1: 45 deg hip, mid-stroke, spring unloaded: the robot's CoM is above the toes; the
+    # body CoG (heavier than the legs, config/bbh2.yaml) lies within 30 mm of that vertical
+    e = est.update(0.0, np.zeros(3), np.full(3, 60e5), np.zeros(2))
+    assert abs(e.foot_position_m[0, 0]) < 0.03
+    assert e.virtual_leg_length_m == pytest.approx(0.47, abs=0.01)
+    assert e.spring_displacement_m == pytest.approx([0.0, 0.0], abs=1e-12)

@@ -22,7 +22,8 @@ import numpy as np
 
 from ..params import ParamSpec, ParamsError, RobotParams, validate
 from .contact import HopEvent, LegPhaseDetector
-from .kinematics import AccumulatorLegSpring, ArticulatedLegGeometry, ArticulatedLegKinematics
+from .kinematics import (AccumulatorLegSpring, ArticulatedLegGeometry, ArticulatedLegKinematics,
+                         HipCrank)
 from .signals import FilteredDerivative
 
 LEG_KINDS = ('articulated', 'telescopic')
@@ -87,8 +88,8 @@ def estimator_specs(prefix: str = 'estimator') -> list[ParamSpec]:
           exclusive_minimum=True),
         f('bend_sign', '+1: shank turns counter-clockwise from the thigh (x forward, y up); '
           '-1 mirrored', default=1.0, minimum=-1.0, maximum=1.0),
-        f('foot_tip_along_foot_m', 'foot tip from the heel joint E along E->F [m]',
-          default=0.075),
+        f('foot_tip_along_foot_m', 'foot tip from the heel joint E along E->F [m] (negative: '
+          'the toe lies on the far side of E from the spring anchor F)', default=0.0),
         f('foot_tip_normal_m', 'foot tip offset normal to E->F [m]', default=0.0),
         f('telescopic_leg_length_m', 'hip joint to foot tip at mid-stroke [m] (telescopic)',
           default=0.4, minimum=0.0, exclusive_minimum=True),
@@ -97,8 +98,12 @@ def estimator_specs(prefix: str = 'estimator') -> list[ParamSpec]:
                   default=[0.0, 0.0]),
         f('thigh_angle_at_mid_rad', 'thigh (A->B, or telescopic leg) direction from the body '
           'x axis with the hip actuator at mid-stroke [rad]', default=-math.pi / 2),
-        f('hip_angle_per_m', 'thigh rotation per hip actuator extension [rad/m] '
-          '(small-signal lever arm)', default=0.0),
+        ParamSpec(f'{p}.hip_base_point_m', 'float[]', 'hip actuator cylinder end on the body, '
+                  'body frame with origin at the hip joint A [x, y] [m]', default=[0.0, 0.0]),
+        ParamSpec(f'{p}.hip_rod_point_m', 'float[]', 'hip actuator rod end on the thigh, thigh '
+                  'frame (origin A, x along A->B) [x, y] [m]', default=[0.0, 0.0]),
+        f('hip_mid_stroke_length_m', 'hip actuator pin-to-pin length at mid-stroke [m]',
+          default=0.24, minimum=0.0, exclusive_minimum=True),
         f('on_threshold_m', 'flight -> stance when l_s rises above this [m]', default=1.0e-3,
           minimum=0.0, exclusive_minimum=True),
         f('off_threshold_m', 'stance -> flight when l_s falls below this [m]', default=0.3e-3,
@@ -158,7 +163,23 @@ class HopperEstimator:
         self.tip_normal_m = v[f'{prefix}.foot_tip_normal_m']
         self.telescopic_length_m = v[f'{prefix}.telescopic_leg_length_m']
         self.thigh_mid_rad = v[f'{prefix}.thigh_angle_at_mid_rad']
-        self.hip_rad_per_m = v[f'{prefix}.hip_angle_per_m']
+        self.hip_crank = None
+        if self.hip_index is not None:
+            for key in ('hip_base_point_m', 'hip_rod_point_m'):
+                if len(v[f'{prefix}.{key}']) != 2:
+                    raise ParamsError(f'{prefix}.{key}', f'needs [x, y], got '
+                                                         f'{list(v[prefix + "." + key])}')
+            try:
+                self.hip_crank = HipCrank(v[f'{prefix}.hip_base_point_m'],
+                                          v[f'{prefix}.hip_rod_point_m'],
+                                          v[f'{prefix}.hip_mid_stroke_length_m'],
+                                          self.thigh_mid_rad)
+            except ValueError as exc:
+                raise ParamsError(f'{prefix}.hip_rod_point_m', str(exc)) from None
+            if abs(self.hip_crank.mid_error_m) > 1e-3:
+                raise ParamsError(f'{prefix}.hip_mid_stroke_length_m',
+                                  f'the hip points are {self.hip_crank.l_mid + self.hip_crank.mid_error_m:.4f} m '
+                                  f'apart at thigh_angle_at_mid_rad, not {self.hip_crank.l_mid} m')
         acts = robot.actuators
         self.piston_area_m2 = np.array([a.piston_area_m2 for a in acts])
         self.annulus_area_m2 = np.array([a.annulus_area_m2 for a in acts])
@@ -210,8 +231,8 @@ class HopperEstimator:
     def foot_positions_m(self, piston_position_m: np.ndarray, heel_angle_rad,
                          body_pitch_rad: float) -> np.ndarray:
         """Foot tips relative to the CoG in the world frame [m], shape (n_legs, 2)."""
-        hip = 0.0 if self.hip_index is None else piston_position_m[self.hip_index]
-        phi = self.thigh_mid_rad + self.hip_rad_per_m * hip
+        phi = self.thigh_mid_rad if self.hip_crank is None else \
+            self.hip_crank.thigh_angle_rad(float(piston_position_m[self.hip_index]))
         y = piston_position_m[self.leg_index]
         if self.leg_kind == 'articulated':
             feet = self.kin.foot_tip_in_hip_m(y, heel_angle_rad, np.full(self.n_legs, phi),
@@ -254,8 +275,8 @@ class HopperEstimator:
         vel = self._d_piston.update(y)
         force = p * self.piston_area_m2 - self.supply_pressure_pa * self.annulus_area_m2  # eq 17
         yl = [float(y[i]) for i in self.leg_index]
-        hip = 0.0 if self.hip_index is None else float(y[self.hip_index])
-        phi = self.thigh_mid_rad + self.hip_rad_per_m * hip
+        phi = self.thigh_mid_rad if self.hip_crank is None else \
+            self.hip_crank.thigh_angle_rad(float(y[self.hip_index]))
         cp, sp = math.cos(body_pitch_rad), math.sin(body_pitch_rad)
         hx, hy = float(self.hip_in_body_m[0]), float(self.hip_in_body_m[1])
         ls, feet = [], []

@@ -244,3 +244,47 @@ class AccumulatorLegSpring:
     def spring_displacement_m(self, piston_pressure_pa):
         """l_s [m]: oil volume stored in the accumulator beyond the unloaded state / A_p."""
         return (self._v_unloaded - self.gas_volume_m3(piston_pressure_pa)) / self.ap
+
+
+class HipCrank:
+    """Hip (or BBH1 body) actuator → leg angle: the actuator pushes a crank pin on the thigh.
+
+    The cylinder runs from ``base_point_m`` (body frame, origin at the hip
+    joint A) to ``rod_point_m`` (thigh frame: origin A, x along A→B).  With the
+    thigh at angle φ from the body x axis its length is
+    L(φ) = |base − R(φ) rod|; the actuator reading y gives L = L_mid + y, which
+    is solved for φ near ``thigh_angle_at_mid_rad`` by Newton's method
+    (scalar, a few iterations per period).
+    """
+
+    def __init__(self, base_point_m, rod_point_m, mid_stroke_length_m: float,
+                 thigh_angle_at_mid_rad: float):
+        self.bx, self.by = (float(v) for v in base_point_m)
+        self.rx, self.ry = (float(v) for v in rod_point_m)
+        self.l_mid = float(mid_stroke_length_m)
+        self.phi_mid = float(thigh_angle_at_mid_rad)
+        self.mid_error_m = self.length_m(self.phi_mid) - self.l_mid
+        self.slope_m_per_rad = self._dlength(self.phi_mid)
+        if abs(self.slope_m_per_rad) < 1e-4:
+            raise ValueError('hip crank has no lever arm at mid-stroke (actuator through the '
+                             'joint)')
+
+    def length_m(self, phi: float) -> float:
+        c, s = math.cos(phi), math.sin(phi)
+        return math.hypot(self.bx - (c * self.rx - s * self.ry),
+                          self.by - (s * self.rx + c * self.ry))
+
+    def _dlength(self, phi: float) -> float:
+        c, s = math.cos(phi), math.sin(phi)
+        px, py = c * self.rx - s * self.ry, s * self.rx + c * self.ry
+        dx, dy = self.bx - px, self.by - py
+        # d/dphi of p = (-py, px); dL = -(d . dp) / L
+        return -(dx * -py + dy * px) / math.hypot(dx, dy)
+
+    def thigh_angle_rad(self, actuator_position_m: float) -> float:
+        """φ [rad] for the actuator extension ``actuator_position_m`` [m] from mid-stroke."""
+        target = self.l_mid + actuator_position_m
+        phi = self.phi_mid + actuator_position_m / self.slope_m_per_rad
+        for _ in range(4):
+            phi -= (self.length_m(phi) - target) / self._dlength(phi)
+        return phi

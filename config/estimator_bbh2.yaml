@@ -1,0 +1,35 @@
+# Fragment for config/bbh2.yaml (the lead merges it): the estimator node's section and the controller
+# node's input.  Geometry follows config/bbh2.yaml of the mech helper (body frame origin at the hip
+# joint A, x forward, y up; thigh frame origin A, x along A->B).  Every value names its source.
+bbh_estimator:
+  ros__parameters:
+    use_imu: false                                # vertical rig (Fig 4.3): pitch held at 0; true on the planar rig
+    imu_topic: /bbh/hw/imu                        # estimate: topic of the hw helper's sensor_msgs/Imu (check on merge)
+    estimator:
+      leg_kind: articulated                       # §4.1: BBH2 articulated leg, eqs 4-1..4-4
+      leg_actuators: [left_leg, right_leg]        # §4.3.1: roll position = left - right
+      hip_actuator: hip                           # §4.1: hip actuator under the body
+      heel_joints: [left_ankle, right_ankle]      # §4.1: heel encoders; names as sensors.encoder_joints of config/bbh2.yaml
+      crank_m: 0.030                              # §4.1: l_AD = l_BC = 30 mm
+      thigh_m: 0.240                              # §4.1: l_AB = l_DC = 240 mm
+      spring_arm_m: 0.075                         # §4.1: l_BG = l_EF = 75 mm
+      shank_m: 0.150                              # §4.1: l_GF = l_BE = 150 mm
+      bend_sign: 1.0                              # §4.1 / Fig 4.5: shank turns counter-clockwise from B->A (config/bbh2.yaml knee at -90 deg from the thigh)
+      foot_tip_along_foot_m: -0.2135              # estimate: toe 213.5 mm from the ankle E on the far side from F (config/bbh2.yaml contact.left_toe)
+      foot_tip_normal_m: 0.0                      # estimate: toe on the foot line (config/bbh2.yaml)
+      telescopic_leg_length_m: 0.4                # §5.3.2: l_0 = 0.4 m (unused by articulated legs)
+      hip_position_in_body_m: [-0.2413, -0.0444]  # estimate: hip joint A relative to the body CoG, minus mechanism.body.com_m of config/bbh2.yaml ("body CoG", §5.3.2)
+      thigh_angle_at_mid_rad: -0.7853981634       # §4.1: 45 deg hip angle with the hip actuator at mid-stroke
+      hip_base_point_m: [0.21213, -0.12728]       # estimate: config/bbh2.yaml actuators.hip.base_point_m (hip geometry not in the thesis)
+      hip_rod_point_m: [0.0, 0.060]               # estimate: config/bbh2.yaml actuators.hip.rod_point_m, 60 mm crank
+      hip_mid_stroke_length_m: 0.240              # estimate: config/bbh2.yaml actuators.hip.mid_stroke_length_m
+      on_threshold_m: 1.0e-3                      # estimate: ~17 encoder counts of l_s (0.045 deg/count x 75 mm = 0.06 mm, §3.1.3.2); 9.6 N of spring force
+      off_threshold_m: 0.3e-3                     # estimate: 5 counts above the flight floor; gives < 2 ms event timing on 0.25 m/s bounces (test_estimation)
+      min_phase_s: 0.02                           # estimate: a tenth of the ~0.15 s stance at 3 Hz (§4.3.2) rejects impact chatter
+      velocity_window_s: 0.02                     # estimate: first 20 ms of stance for the touchdown velocity fit
+      velocity_cutoff_hz: 50.0                    # estimate: 15x the 3 Hz hopping frequency (§4.3.2), 3 ms lag
+
+bbh_controller:
+  ros__parameters:
+    input: hopper_state                           # controllers read state.hopper from the estimator (issue 4)
+    switchable_controllers: []                    # e.g. [modal, sine_excitation, self_excited] once registered by the ctrl helper
