@@ -1,87 +1,501 @@
-"""Hardware I/O node: DAQ volts/counts -> SI state, valve commands -> analog outputs.
+"""Hardware I/O lifecycle node: DAQ volts/counts -> SI state, valve commands -> DAC volts.
 
-Backend ``sim`` talks to the simulator's DAQ-level topics, so the same
-calibration, clamping and command rejection run on the simulator as on the
-robot.  Each DAQ sample is answered with exactly one DAQ command for the same
-period: the latest valid valve command, or null outputs when a command was
-rejected.
+The same node drives the robot and the simulator; the DAQ backend is a parameter:
+
+* ``sim``: the simulator's DAQ-level topics (/bbh/daq/sample in, /bbh/daq/command out);
+* ``comedi``: a Sensoray 526 through libcomedi (``bbh_core.comedi``), paced by a
+  wall-clock timer at the control period.
+
+Lifecycle: configure opens the devices and validates the calibration (a missing
+``/dev/comedi*`` or libcomedi fails here, naming it); activate starts I/O;
+deactivate and error put every valve at null.  ``autostart: true`` runs
+configure + activate at start-up.
+
+Every DAQ sample k is answered with exactly one DAQ command for period k: as
+soon as the controller's command k arrives, or, when it does not arrive within
+``answer_timeout_s`` of wall time, with the held command (watchdog age <= N) or
+null volts.  Once the watchdog has latched, samples are answered at once, so a
+dead controller never stalls a lock-step simulator.  All rules live in
+``bbh_core.hwio`` / ``bbh_core.safety``; this node only moves messages.
 """
 from __future__ import annotations
 
 import sys
+import threading
+import time
 
+import numpy as np
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.node import Node
-from sensor_msgs.msg import FluidPressure
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import FluidPressure, Imu, JointState
+from std_srvs.srv import Trigger
 
-from bbh_core.daq import Calibration, CommandRejected
+from bbh_core.hwio import HwIo, HwIoConfig
 from bbh_core.params import ParamSpec, ParamsError, validate
+from bbh_core.safety import JitterStats, check_single_writer
 from bbh_msgs.msg import DaqCommand, DaqSample, HwState, ValveCommand
 from bbh_tools import node_support as ns
 
 NODE_SPECS = [
-    ParamSpec('backend', 'str', 'DAQ backend: sim = bbh_sim DAQ-level topics', default='sim',
-              choices=('sim',)),
+    ParamSpec('backend', 'str', 'DAQ backend: sim = bbh_sim DAQ-level topics, comedi = '
+              'Sensoray 526 via libcomedi', default='sim', choices=('sim', 'comedi')),
+    ParamSpec('autostart', 'bool', 'run configure + activate at start-up', default=True),
+    ParamSpec('comedi_device', 'str', 'Comedi device file', default='/dev/comedi0'),
+    ParamSpec('watchdog_periods', 'int', 'command age that nulls the valves and latches a '
+              'fault [control periods]', default=3, minimum=1),
+    ParamSpec('answer_timeout_s', 'float', 'wall-clock wait for the command of a sample '
+              'before answering with the held command or null [s]', default=0.1,
+              minimum=0.0, exclusive_minimum=True),
+    ParamSpec('soft_limit_margin_m', 'float', 'band inside each stroke end where drives '
+              'further into the end are refused [m]', default=0.002, minimum=0.0),
+    ParamSpec('sensor_tolerance_v', 'float', 'allowance beyond a sensor output range '
+              'before a sensor fault [V]', default=0.1, minimum=0.0),
+    ParamSpec('dither_amplitude_fraction', 'float', 'dither amplitude / full drive '
+              '(§4.3.1 uses 0.1); 0 = off', default=0.0, minimum=0.0, maximum=1.0),
+    ParamSpec('dither_frequency_hz', 'float', 'dither frequency (§4.3.1: 120 Hz) [Hz]',
+              default=120.0, minimum=0.0, exclusive_minimum=True),
+    ParamSpec('writer_check_periods', 'int', 'check the valve command topic for a second '
+              'publisher every this many periods', default=50, minimum=1),
+    ParamSpec('diagnostics_period_s', 'float', 'diagnostics interval in sim time [s]',
+              default=1.0, minimum=0.0, exclusive_minimum=True),
+    ParamSpec('imu_backend', 'str', 'IMU: none, or yost = 3-Space over a serial port',
+              default='none', choices=('none', 'yost')),
+    ParamSpec('imu_port', 'str', 'IMU serial device (yost)', default='/dev/ttyS0'),
+    ParamSpec('imu_baudrate', 'int', 'IMU baud rate (Table 3.9: 1200-921600)',
+              default=115200, minimum=1200, maximum=921600),
+    ParamSpec('imu_timeout_s', 'float', 'IMU reply timeout [s]', default=0.05, minimum=0.0,
+              exclusive_minimum=True),
+    ParamSpec('imu_rate_hz', 'float', 'IMU poll rate [Hz]', default=100.0, minimum=0.0,
+              exclusive_minimum=True),
 ]
+ENCODER_PARAMS = ('encoder_joint_names', 'encoder_channels', 'encoder_zero_pose_rad')
+
+TOPIC_DIAGNOSTICS = '/diagnostics'
+TOPIC_IMU = '/bbh/hw/imu'
+TOPIC_ENCODERS = '/bbh/hw/joint_encoders'
 
 
-class HwNode(Node):
-    """Calibration and command path between the DAQ and the controller."""
+class HwNode(LifecycleNode):
+    """Calibration, safety and the command path between the DAQ and the controller."""
 
     def __init__(self):
         super().__init__('bbh_hw')
         self.robot, robot_keys = ns.declare_robot(self)
         self.values = validate(ns.declare_schema(self, NODE_SPECS), NODE_SPECS)
-        ns.reject_unknown_overrides(self, robot_keys | {s.name for s in NODE_SPECS})
-        self.calibration = Calibration(self.robot)
+        self._declare_encoder_params()
+        ns.reject_unknown_overrides(self, robot_keys | {s.name for s in NODE_SPECS}
+                                    | set(ENCODER_PARAMS))
         self.names = list(self.robot.actuator_names)
-        self.outputs_v = self.calibration.null_outputs_v()
-        self.rejected_commands = 0
-        self.period_index = 0
-        self.sample_stamp = None
+        self.io: HwIo | None = None
+        self.daq = None
+        self.imu_driver = None
+        self.imu_thread = None
+        self.imu_stop = threading.Event()
+        self.active = False
+        self.pending_k: int | None = None
+        self.answer_age: int | None = None
+        self.pending_deadline = 0.0
+        self.pending_stamp = None
+        self.answered_k = -1
+        self.last_sample_k = -1
+        self.writer_fault_names: list[str] = []
+        self.jitter = JitterStats(self.robot.control_period_s)
+        self.periods_per_diag = max(1, int(round(self.values['diagnostics_period_s']
+                                                 / self.robot.control_period_s)))
+        self.refused_log_budget = 20
+        self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         qos = ns.lockstep_qos()
+        # Created here (Jazzy convention); they only act while configured/active.
         self.state_pub = self.create_publisher(HwState, ns.TOPIC_HW_STATE, qos)
         self.command_pub = self.create_publisher(DaqCommand, ns.TOPIC_DAQ_COMMAND, qos)
+        self.diag_pub = self.create_publisher(DiagnosticArray, TOPIC_DIAGNOSTICS, 10)
+        self.imu_pub = self.create_publisher(Imu, TOPIC_IMU, 10)
+        self.encoder_pub = self.create_publisher(JointState, TOPIC_ENCODERS, qos)
         self.sample_sub = self.create_subscription(DaqSample, ns.TOPIC_DAQ_SAMPLE,
                                                    self._on_sample, qos)
         self.valve_sub = self.create_subscription(ValveCommand, ns.TOPIC_VALVE_COMMAND,
                                                   self._on_valve_command, qos)
+        self.estop_srv = self.create_service(Trigger, '~/estop', self._on_estop)
+        self.reset_srv = self.create_service(Trigger, '~/reset', self._on_reset)
+        self.zero_srv = self.create_service(Trigger, '~/zero_encoders', self._on_zero)
+        self.poll_timer = self.create_timer(0.005, self._poll, clock=self.steady)
+        self.comedi_timer = None
         self.get_logger().info(f'backend {self.values["backend"]}, actuators {self.names}')
 
+    def _declare_encoder_params(self) -> None:
+        from rcl_interfaces.msg import ParameterDescriptor
+        kinds = {'encoder_joint_names': Parameter.Type.STRING_ARRAY,
+                 'encoder_channels': Parameter.Type.INTEGER_ARRAY,
+                 'encoder_zero_pose_rad': Parameter.Type.DOUBLE_ARRAY}
+        self.encoder_values = {}
+        for name, kind in kinds.items():
+            p = self.declare_parameter(name, kind, ParameterDescriptor(
+                name=name, read_only=True, description='encoder joints (empty = none); '
+                'counts per rev from sensors.encoder_counts_per_rev (§3.1.3.2)'))
+            self.encoder_values[name] = list(p.value) if p.value is not None else []
+        n = len(self.encoder_values['encoder_joint_names'])
+        for name in ('encoder_channels', 'encoder_zero_pose_rad'):
+            if len(self.encoder_values[name]) != n:
+                raise ParamsError(name, f'has {len(self.encoder_values[name])} entries, '
+                                        f'encoder_joint_names has {n}')
+        for ch in self.encoder_values['encoder_channels']:
+            if not 0 <= ch < self.robot.daq.encoder_channels:
+                raise ParamsError('encoder_channels', f'channel {ch} outside 0..'
+                                  f'{self.robot.daq.encoder_channels - 1} (daq.encoder_channels)')
+
+    # ------------------------------------------------------------------ lifecycle
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        v = self.values
+        try:
+            self.io = HwIo(self.robot, HwIoConfig(
+                watchdog_periods=v['watchdog_periods'],
+                soft_limit_margin_m=v['soft_limit_margin_m'],
+                sensor_tolerance_v=v['sensor_tolerance_v'],
+                dither_amplitude_fraction=v['dither_amplitude_fraction'],
+                dither_frequency_hz=v['dither_frequency_hz'],
+                encoder_channels=tuple(self.encoder_values['encoder_channels'])))
+        except ValueError as exc:
+            self.get_logger().error(f'configure failed: calibration invalid: {exc}')
+            return TransitionCallbackReturn.FAILURE
+        if v['backend'] == 'comedi':
+            from bbh_core.comedi import DaqUnavailableError, open_comedi
+            d = self.robot.daq
+            try:
+                self.daq = open_comedi(v['comedi_device'], d.analog_in_channels,
+                                       d.analog_out_channels, d.encoder_channels)
+            except DaqUnavailableError as exc:
+                self.get_logger().error(f'configure failed: {exc}')
+                self.configure_error = str(exc)
+                return TransitionCallbackReturn.FAILURE
+        if v['imu_backend'] == 'yost':
+            from bbh_core.imu import ImuNoise, YostDriver
+            self.imu_driver = YostDriver(v['imu_port'], v['imu_baudrate'], v['imu_timeout_s'])
+            self.imu_noise = ImuNoise()
+        self.get_logger().info('configured')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.active = True
+        if self.daq is not None:
+            self.comedi_timer = self.create_timer(self.robot.control_period_s,
+                                                  self._on_comedi_tick, clock=self.steady)
+        if self.imu_driver is not None:
+            self.imu_stop.clear()
+            self.imu_thread = threading.Thread(target=self._imu_loop, name='imu', daemon=True)
+            self.imu_thread.start()
+        self._check_single_writer(0)
+        self.get_logger().info('active')
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.active = False
+        self._valves_to_null()
+        self._stop_io()
+        self.get_logger().info('inactive: valves at null')
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._close_devices()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.active = False
+        self._valves_to_null()
+        self._stop_io()
+        self._close_devices()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.active = False
+        self._valves_to_null()
+        self._stop_io()
+        self.get_logger().error('error transition: valves at null')
+        return TransitionCallbackReturn.SUCCESS
+
+    def _stop_io(self) -> None:
+        if self.comedi_timer is not None:
+            self.destroy_timer(self.comedi_timer)
+            self.comedi_timer = None
+        self.imu_stop.set()
+        if self.imu_thread is not None:
+            self.imu_thread.join(timeout=1.0)
+            self.imu_thread = None
+
+    def _close_devices(self) -> None:
+        if self.daq is not None:
+            self.daq.close()
+            self.daq = None
+        if self.imu_driver is not None:
+            self.imu_driver.close()
+            self.imu_driver = None
+
+    def _valves_to_null(self) -> None:
+        if self.io is None:
+            return
+        null = self.io.null_outputs_v()
+        if self.daq is not None:
+            try:
+                self.daq.write_analog_v(null)
+            except Exception as exc:  # noqa: BLE001 - report, never leave the loop
+                self.get_logger().error(f'writing null outputs failed: {exc}')
+        if self.pending_k is not None:
+            self._publish_command(self.pending_k, null)
+
+    # ------------------------------------------------------------------ DAQ path (sim)
     def _on_sample(self, msg: DaqSample) -> None:
-        measured = self.calibration.to_si(msg.analog_in_v)
-        self.period_index = msg.period_index
-        self.sample_stamp = msg.header.stamp
+        if self.values['backend'] != 'sim' or self.io is None:
+            return
+        k = int(msg.period_index)
+        now = time.monotonic()
+        if self.pending_k is not None and self.pending_k != k:
+            self.jitter.add_overrun()
+            self._answer()                       # real-time mode: the command was late
+        if k != self.last_sample_k:
+            self.jitter.add_arrival(now)
+        self.last_sample_k = k
+        self.pending_k, self.pending_stamp = k, msg.header.stamp
+        self.pending_deadline = now + self.values['answer_timeout_s']
+        measured = self.io.on_sample(k, msg.analog_in_v, msg.encoder_counts)
+        if not self.active:
+            self._answer()                       # inactive: valves at null, never stall
+            return
+        if k % self.values['writer_check_periods'] == 0:
+            self._check_single_writer(k)
+        self._publish_state(msg.header.stamp, k, measured)
+        if k % self.periods_per_diag == 0:
+            self._publish_diagnostics(msg.header.stamp, k)
+        if self.io.safety.fault is not None:
+            self._answer()                       # latched: null at once
+
+    def _on_valve_command(self, msg: ValveCommand) -> None:
+        if self.io is None or not self.active:
+            return
+        j = int(msg.period_index)
+        if self.writer_fault_names:
+            self.io.safety.counters.writer_faults += 1
+            return
+        if list(msg.names) != self.names:
+            self.io.on_command(j, [float('nan')] * len(self.names))
+            reason = f'names {list(msg.names)} do not match the actuators {self.names}'
+        else:
+            reason = self.io.on_command(j, msg.drive)
+        if reason is not None and self.refused_log_budget > 0:
+            self.refused_log_budget -= 1
+            self.get_logger().error(f'period {j}: command refused: {reason}')
+        if self.pending_k is not None and j >= self.pending_k:
+            self._answer()
+        elif self.pending_k is None and j <= self.answered_k:
+            self.io.safety.counters.late_commands += 1
+
+    def _answer(self) -> None:
+        k = self.pending_k
+        if k is None:
+            return
+        had_fault = self.io.safety.fault
+        self.answer_age = self.io.safety.command_age(k)
+        if self.active:
+            volts = self.io.answer(k)
+        else:
+            volts = self.io.null_outputs_v()
+        self._publish_command(k, volts)
+        self.answered_k = k
+        self.pending_k = None
+        if self.io.safety.fault is not None and had_fault is None:
+            self.get_logger().error(f'period {k}: FAULT latched: {self.io.safety.fault}')
+            self._publish_diagnostics(self.pending_stamp, k)
+
+    def _publish_command(self, k: int, volts: np.ndarray) -> None:
+        cmd = DaqCommand()
+        cmd.header.stamp = self.pending_stamp if self.pending_stamp is not None else \
+            ns.stamp_from_ns(int(k * self.robot.control_period_s * 1e9))
+        cmd.period_index = k
+        cmd.analog_out_v = volts.tolist()
+        self.command_pub.publish(cmd)
+
+    def _poll(self) -> None:
+        """Steady-clock check: answer a sample whose command did not arrive in time."""
+        # Armed only once a command has been seen: at start-up the simulator's
+        # handshake waits for the controller instead of running on null volts.
+        if (self.pending_k is not None and time.monotonic() >= self.pending_deadline
+                and self.io.safety.last_command_period is not None):
+            self._answer()
+
+    def _publish_state(self, stamp, k: int, measured) -> None:
         out = HwState()
-        out.header.stamp = msg.header.stamp
-        out.period_index = msg.period_index
-        out.joints.header.stamp = msg.header.stamp
+        out.header.stamp = stamp
+        out.period_index = k
+        out.joints.header.stamp = stamp
         out.joints.name = self.names
         out.joints.position = measured.piston_position_m.tolist()
         for name, p in zip(self.names, measured.piston_pressure_pa.tolist()):
             fp = FluidPressure(fluid_pressure=p)
-            fp.header.stamp = msg.header.stamp
+            fp.header.stamp = stamp
             fp.header.frame_id = name
             out.pressures.append(fp)
+        out.fault = self.io.safety.fault or ''
         self.state_pub.publish(out)
+        if self.encoder_values['encoder_joint_names']:
+            js = JointState()
+            js.header.stamp = stamp
+            js.name = list(self.encoder_values['encoder_joint_names'])
+            js.position = self.io.joint_angles_rad.tolist()
+            self.encoder_pub.publish(js)
 
-    def _on_valve_command(self, msg: ValveCommand) -> None:
+    # ------------------------------------------------------------------ DAQ path (comedi)
+    def _on_comedi_tick(self) -> None:
+        """Robot: read the board, publish state, write the command of the last period."""
+        k = self.last_sample_k + 1
+        from bbh_core.comedi import DaqIoError
         try:
-            if list(msg.names) != self.names:
-                raise CommandRejected(f'valve command names {list(msg.names)} do not match '
-                                      f'the actuators {self.names}; valves set to null')
-            self.outputs_v = self.calibration.drive_to_outputs_v(msg.drive)
-        except CommandRejected as exc:
-            self.rejected_commands += 1
-            self.outputs_v = self.calibration.null_outputs_v()
-            self.get_logger().error(f'period {msg.period_index}: {exc} '
-                                    f'({self.rejected_commands} rejected)')
-        cmd = DaqCommand()
-        cmd.header.stamp = msg.header.stamp
-        cmd.period_index = msg.period_index
-        cmd.analog_out_v = self.outputs_v.tolist()
-        self.command_pub.publish(cmd)
+            analog = self.daq.read_analog_v()
+            counts = self.daq.read_counters()
+        except DaqIoError as exc:
+            self.io.safety.latch(k, f'DAQ read failed: {exc}')
+            analog = counts = None
+        now_ns = self.get_clock().now().nanoseconds
+        stamp = ns.stamp_from_ns(now_ns)
+        self.jitter.add_arrival(time.monotonic())
+        self.last_sample_k = k
+        if analog is not None:
+            measured = self.io.on_sample(k, analog, counts)
+            if k % self.values['writer_check_periods'] == 0:
+                self._check_single_writer(k)
+            self._publish_state(stamp, k, measured)
+        volts = self.io.answer(k) if self.active else self.io.null_outputs_v()
+        try:
+            self.daq.write_analog_v(volts)
+        except DaqIoError as exc:
+            self.io.safety.latch(k, f'DAQ write failed: {exc}')
+        if k % self.periods_per_diag == 0:
+            self._publish_diagnostics(stamp, k)
+
+    # ------------------------------------------------------------------ safety services
+    def _check_single_writer(self, k: int) -> None:
+        infos = self.get_publishers_info_by_topic(ns.TOPIC_VALVE_COMMAND)
+        names = [f'{i.node_namespace.rstrip("/")}/{i.node_name}' for i in infos]
+        cause = check_single_writer(names)
+        if cause is not None and self.io is not None:
+            if not self.writer_fault_names:
+                self.writer_fault_names = names
+            self.io.safety.latch(k, cause)
+        elif cause is None:
+            self.writer_fault_names = []
+
+    def _on_estop(self, request, response):
+        if self.io is None:
+            response.success, response.message = False, 'not configured'
+            return response
+        k = max(self.last_sample_k, 0)
+        self.io.safety.estop(k)
+        self._answer()
+        self.get_logger().error(f'period {k}: e-stop: valves at null, latched')
+        response.success, response.message = True, f'e-stop latched at period {k}'
+        return response
+
+    def _on_reset(self, request, response):
+        if self.io is None:
+            response.success, response.message = False, 'not configured'
+            return response
+        self._check_single_writer(max(self.last_sample_k, 0))
+        if self.writer_fault_names:
+            response.success = False
+            response.message = (f'cannot reset: {len(self.writer_fault_names)} publishers on '
+                                f'{ns.TOPIC_VALVE_COMMAND}: {", ".join(self.writer_fault_names)}')
+            return response
+        cleared = self.io.safety.reset()
+        self.get_logger().warning(f'fault reset (was: {cleared})')
+        response.success, response.message = True, f'cleared: {cleared}'
+        return response
+
+    def _on_zero(self, request, response):
+        if self.io is None or not self.encoder_values['encoder_joint_names']:
+            response.success, response.message = False, 'no encoder joints configured'
+            return response
+        pose = self.encoder_values['encoder_zero_pose_rad']
+        self.io.encoders.zero_at(pose)
+        response.success, response.message = True, f'encoders zeroed at {pose} rad'
+        return response
+
+    # ------------------------------------------------------------------ IMU
+    def _imu_loop(self) -> None:
+        period = 1.0 / self.values['imu_rate_hz']
+        cov_o, cov_w, cov_a = self.imu_noise.covariances()
+        next_t = time.monotonic()
+        while not self.imu_stop.is_set():
+            reading = self.imu_driver.poll()
+            if reading is not None:
+                msg = Imu()
+                msg.header.stamp = self.get_clock().now().to_msg()
+                msg.header.frame_id = 'imu'
+                x, y, z, w = reading.orientation_xyzw.tolist()
+                msg.orientation.x, msg.orientation.y = x, y
+                msg.orientation.z, msg.orientation.w = z, w
+                wx, wy, wz = reading.angular_velocity_rad_s.tolist()
+                msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z = wx, wy, wz
+                ax, ay, az = reading.linear_acceleration_m_s2.tolist()
+                msg.linear_acceleration.x = ax
+                msg.linear_acceleration.y = ay
+                msg.linear_acceleration.z = az
+                msg.orientation_covariance = cov_o
+                msg.angular_velocity_covariance = cov_w
+                msg.linear_acceleration_covariance = cov_a
+                self.imu_pub.publish(msg)
+            next_t += period
+            delay = next_t - time.monotonic()
+            if delay > 0:
+                self.imu_stop.wait(delay)
+            else:
+                next_t = time.monotonic()
+
+    # ------------------------------------------------------------------ diagnostics
+    def _publish_diagnostics(self, stamp, k: int) -> None:
+        if self.io is None:
+            return
+        safety = self.io.safety
+        c = safety.counters
+        age = self.answer_age     # command age when the last period was answered
+        values = {
+            'period_index': k,
+            'command_age_periods': 'none yet' if age is None else age,
+            'fault': safety.fault or '',
+            'fault_period': '' if safety.fault_period is None else safety.fault_period,
+            'nan_commands': c.nan_commands,
+            'soft_limit_refusals': c.soft_limit_refusals,
+            'sensor_faults': c.sensor_faults,
+            'watchdog_trips': c.watchdog_trips,
+            'writer_faults': c.writer_faults,
+            'late_commands': c.late_commands,
+            'command_publishers': ', '.join(self.writer_fault_names),
+        }
+        for key, n in c.per_sensor.items():
+            values[f'errors.{key}'] = n
+        for key, x in self.jitter.summary().items():
+            values[f'loop.{key}'] = x
+        status = DiagnosticStatus()
+        status.name = 'bbh_hw: io'
+        status.hardware_id = f'{self.robot.name}:{self.values["backend"]}'
+        status.level = DiagnosticStatus.ERROR if safety.fault else DiagnosticStatus.OK
+        status.message = safety.fault or ('active' if self.active else 'inactive')
+        status.values = [KeyValue(key=key, value=str(x)) for key, x in values.items()]
+        arr = DiagnosticArray()
+        arr.header.stamp = stamp
+        arr.status.append(status)
+        if self.imu_driver is not None:
+            imu = DiagnosticStatus()
+            imu.name = 'bbh_hw: imu'
+            imu.hardware_id = self.values['imu_port']
+            errors = self.imu_driver.errors.as_dict()
+            bad = sum(n for key, n in errors.items() if key not in ('good_samples', 'reconnects'))
+            imu.level = DiagnosticStatus.OK if self.imu_driver.connected else DiagnosticStatus.ERROR
+            imu.message = ('connected' if self.imu_driver.connected else 'disconnected') + \
+                (f'; last error: {self.imu_driver.last_error}' if bad else '')
+            imu.values = [KeyValue(key=key, value=str(n)) for key, n in errors.items()]
+            arr.status.append(imu)
+        self.diag_pub.publish(arr)
 
 
 def main(args=None) -> None:
@@ -94,19 +508,31 @@ def main(args=None) -> None:
     code = 0
     try:
         node = HwNode()
+        if node.values['autostart']:
+            if node.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+                raise ConfigureFailed(getattr(node, 'configure_error', 'configure failed'))
+            node.trigger_activate()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()
     except ParamsError as exc:
         print(f'[bbh] error: {exc}', file=sys.stderr, flush=True)
         code = 2
+    except ConfigureFailed as exc:
+        print(f'[bbh] error: configure failed: {exc}', file=sys.stderr, flush=True)
+        code = 3
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         if node is not None:
+            node._valves_to_null()
             node.destroy_node()
         rclpy.try_shutdown()
     sys.exit(code)
+
+
+class ConfigureFailed(RuntimeError):
+    """The configure transition failed (device or library missing, bad calibration)."""
 
 
 if __name__ == '__main__':

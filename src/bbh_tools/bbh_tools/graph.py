@@ -32,6 +32,7 @@ BENCH_TOPICS = (
     ('/bbh/control/valve_command', 'bbh_msgs/msg/ValveCommand'),
     ('/bbh/control/reference', 'sensor_msgs/msg/JointState'),
     ('/bbh/sim/plant_state', 'bbh_msgs/msg/PlantState'),
+    ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray'),
 )
 
 

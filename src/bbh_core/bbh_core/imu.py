@@ -1,0 +1,479 @@
+"""Yost Labs 3-Space IMU (thesis §3.1.3.4, Table 3.9): ASCII protocol, driver and emulator.
+
+ASCII packet format (3-Space user's manual): ``':' <command in decimal>
+[',' <arg> ...] '\\n'``; the reply is the values in ASCII, comma separated,
+ended by ``'\\r\\n'``.  Commands used here:
+
+====  =========================================================  ================
+ cmd  meaning                                                    reply
+====  =========================================================  ================
+   0  read tared orientation as quaternion                       x, y, z, w
+   1  read tared orientation as Euler angles                     pitch, yaw, roll [rad]
+  38  read corrected gyro rate                                   wx, wy, wz [rad/s]
+  39  read corrected accelerometer vector                        ax, ay, az [g]
+  96  tare with current orientation                              (none)
+ 230  read version string                                        text
+====  =========================================================  ================
+
+:class:`YostDriver` (pyserial) polls 0, 38 and 39 and never raises: garbage
+bytes, partial lines, a silent device and unplug/replug are each counted in
+:attr:`YostDriver.errors` and the port is reopened.  :class:`YostEmulator`
+answers the same commands from a :class:`BodySource` (ground-truth body
+orientation and rates) with noise at the Table 3.9 accuracy, and
+:class:`PtyYostServer` serves it on a pseudo-terminal so the real driver can
+be tested against it.
+"""
+from __future__ import annotations
+
+import math
+import os
+import pathlib
+import select
+import threading
+import time
+import tty
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+STANDARD_GRAVITY_M_S2 = 9.80665
+CMD_TARED_QUATERNION = 0
+CMD_TARED_EULER = 1
+CMD_CORRECTED_GYRO = 38
+CMD_CORRECTED_ACCEL = 39
+CMD_TARE = 96
+CMD_VERSION = 230
+
+#: Table 3.9: orientation accuracy ±2° (dynamic).  Read as a 2-sigma bound, so sigma = 1°.
+ORIENTATION_ACCURACY_RAD = math.radians(2.0)
+
+
+class ProtocolError(ValueError):
+    """A reply line that is not the expected list of numbers."""
+
+
+def encode_command(command: int, *args: float) -> bytes:
+    """One ASCII command packet, e.g. ``encode_command(0) == b':0\\n'``."""
+    fields = [str(int(command))] + [repr(float(a)) if isinstance(a, float) else str(a)
+                                    for a in args]
+    return (':' + ','.join(fields) + '\n').encode('ascii')
+
+
+def parse_reply(line: bytes, n_values: int) -> np.ndarray:
+    """Parse one reply line (with or without its CR LF) into ``n_values`` floats.
+
+    :raises ProtocolError: not ASCII, wrong count, or a value that is not a finite number.
+    """
+    try:
+        text = line.decode('ascii').strip()
+    except UnicodeDecodeError:
+        raise ProtocolError(f'non-ASCII reply {line[:40]!r}') from None
+    parts = text.split(',')
+    if len(parts) != n_values:
+        raise ProtocolError(f'expected {n_values} values, got {len(parts)} in {text[:80]!r}')
+    try:
+        values = np.array([float(p) for p in parts])
+    except ValueError:
+        raise ProtocolError(f'not a number in {text[:80]!r}') from None
+    if not np.all(np.isfinite(values)):
+        raise ProtocolError(f'non-finite value in {text[:80]!r}')
+    return values
+
+
+def format_reply(values) -> bytes:
+    """The device's reply for a list of numbers: ``'v1,v2,...\\r\\n'``."""
+    return (','.join(f'{v:.6f}' for v in values) + '\r\n').encode('ascii')
+
+
+# ---------------------------------------------------------------------- quaternions (x, y, z, w)
+def quat_multiply(a, b) -> np.ndarray:
+    """Hamilton product of quaternions given as (x, y, z, w)."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return np.array([aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw,
+                     aw * bw - ax * bx - ay * by - az * bz])
+
+
+def quat_from_rotation_vector(v) -> np.ndarray:
+    """Unit quaternion (x, y, z, w) of a rotation vector [rad]."""
+    v = np.asarray(v, dtype=float)
+    angle = float(np.linalg.norm(v))
+    if angle < 1e-12:
+        return np.array([0.5 * v[0], 0.5 * v[1], 0.5 * v[2], 1.0])
+    s = math.sin(0.5 * angle) / angle
+    return np.array([v[0] * s, v[1] * s, v[2] * s, math.cos(0.5 * angle)])
+
+
+def quat_angle_between(a, b) -> float:
+    """Rotation angle between two unit quaternions [rad]."""
+    d = abs(float(np.dot(a, b))) / (np.linalg.norm(a) * np.linalg.norm(b))
+    return 2.0 * math.acos(min(1.0, d))
+
+
+def rotate_into_body(q_xyzw, v_world) -> np.ndarray:
+    """World-frame vector expressed in the body frame of orientation q (body -> world)."""
+    x, y, z, w = q_xyzw
+    qc = np.array([-x, -y, -z, w])
+    vq = np.array([*np.asarray(v_world, dtype=float), 0.0])
+    return quat_multiply(quat_multiply(qc, vq), q_xyzw)[:3]
+
+
+# ---------------------------------------------------------------------- ground-truth source
+@dataclass(frozen=True)
+class BodyState:
+    """Ground truth the IMU measures.
+
+    :param orientation_xyzw: body -> world unit quaternion, shape (4,).
+    :param angular_velocity_rad_s: body rates in the body frame, shape (3,).
+    :param linear_acceleration_m_s2: body acceleration in the world frame
+        (without gravity), shape (3,).
+    """
+
+    orientation_xyzw: np.ndarray
+    angular_velocity_rad_s: np.ndarray
+    linear_acceleration_m_s2: np.ndarray
+
+
+class BodySource(Protocol):
+    """Anything that can report the body's current ground truth (a plant, a replay)."""
+
+    def body_state(self) -> BodyState: ...
+
+
+class StaticBodySource:
+    """The bench rig: the body is clamped, upright and at rest (§3.3)."""
+
+    def __init__(self, orientation_xyzw=(0.0, 0.0, 0.0, 1.0)):
+        self._state = BodyState(np.asarray(orientation_xyzw, dtype=float), np.zeros(3),
+                                np.zeros(3))
+
+    def body_state(self) -> BodyState:
+        return self._state
+
+
+@dataclass(frozen=True)
+class ImuNoise:
+    """Measurement noise standard deviations.
+
+    orientation: Table 3.9 ±2° taken as 2 sigma -> 1°.  Gyro and
+    accelerometer accuracy are not in Table 3.9: estimates for a MEMS unit of
+    that class (0.01 rad/s, 0.05 m/s^2).
+    """
+
+    orientation_rad: float = 0.5 * ORIENTATION_ACCURACY_RAD
+    angular_velocity_rad_s: float = 0.01
+    linear_acceleration_m_s2: float = 0.05
+
+    def covariances(self) -> tuple[list[float], list[float], list[float]]:
+        """Row-major 3x3 diagonal covariances for sensor_msgs/Imu (orientation, gyro, accel)."""
+        def diag(s):
+            v = s * s
+            return [v, 0.0, 0.0, 0.0, v, 0.0, 0.0, 0.0, v]
+        return (diag(self.orientation_rad), diag(self.angular_velocity_rad_s),
+                diag(self.linear_acceleration_m_s2))
+
+
+class YostEmulator:
+    """Answers 3-Space ASCII commands from a :class:`BodySource`, with noise.
+
+    Feed bytes with :meth:`feed`; it returns the reply bytes (possibly empty).
+    Incomplete packets are buffered; a line that is not a known command gets
+    no reply.
+    """
+
+    def __init__(self, source: BodySource, noise: ImuNoise = ImuNoise(), seed: int = 0):
+        self.source = source
+        self.noise = noise
+        self.rng = np.random.default_rng(seed)
+        self._buf = b''
+        self._tare = np.array([0.0, 0.0, 0.0, 1.0])
+        self.commands_served = 0
+
+    def _orientation(self) -> np.ndarray:
+        s = self.source.body_state()
+        x, y, z, w = self._tare
+        q = quat_multiply(np.array([-x, -y, -z, w]), s.orientation_xyzw)
+        err = quat_from_rotation_vector(self.rng.normal(0.0, self.noise.orientation_rad, 3))
+        q = quat_multiply(q, err)
+        return q / np.linalg.norm(q)
+
+    def reply(self, command: int) -> bytes:
+        s = self.source.body_state()
+        if command == CMD_TARED_QUATERNION:
+            return format_reply(self._orientation())
+        if command == CMD_TARED_EULER:
+            x, y, z, w = self._orientation()
+            roll = math.atan2(2 * (w * z + x * y), 1 - 2 * (x * x + z * z))
+            pitch = math.asin(max(-1.0, min(1.0, 2 * (w * x - y * z))))
+            yaw = math.atan2(2 * (w * y + x * z), 1 - 2 * (x * x + y * y))
+            return format_reply([pitch, yaw, roll])
+        if command == CMD_CORRECTED_GYRO:
+            return format_reply(s.angular_velocity_rad_s
+                                + self.rng.normal(0.0, self.noise.angular_velocity_rad_s, 3))
+        if command == CMD_CORRECTED_ACCEL:
+            # specific force (what an accelerometer reads) in the body frame, in g
+            f_world = s.linear_acceleration_m_s2 + np.array([0.0, 0.0, STANDARD_GRAVITY_M_S2])
+            f_body = rotate_into_body(s.orientation_xyzw, f_world)
+            f_body = f_body + self.rng.normal(0.0, self.noise.linear_acceleration_m_s2, 3)
+            return format_reply(f_body / STANDARD_GRAVITY_M_S2)
+        if command == CMD_TARE:
+            self._tare = np.asarray(s.orientation_xyzw, dtype=float)
+            return b''
+        if command == CMD_VERSION:
+            return b'bbh 3-Space emulator\r\n'
+        return b''
+
+    def feed(self, data: bytes) -> bytes:
+        self._buf += data
+        out = b''
+        while b'\n' in self._buf:
+            line, self._buf = self._buf.split(b'\n', 1)
+            line = line.strip()
+            if not line.startswith(b':'):
+                continue
+            head = line[1:].split(b',', 1)[0]
+            if not head.isdigit():
+                continue
+            self.commands_served += 1
+            out += self.reply(int(head))
+        if len(self._buf) > 4096:
+            self._buf = b''
+        return out
+
+
+# ---------------------------------------------------------------------- pseudo-terminal server
+class PtyYostServer:
+    """Serves a :class:`YostEmulator` on a pseudo-terminal, with fault injection.
+
+    The driver opens :attr:`link` (a symlink to the current pty slave), so
+    :meth:`unplug` / :meth:`replug` (pty closed and a new one opened) look
+    like the same serial port going away and coming back.
+    """
+
+    def __init__(self, emulator: YostEmulator, link: pathlib.Path):
+        self.emulator = emulator
+        self.link = pathlib.Path(link)
+        self.silent = False
+        self.truncate_next = False     # next reply cut before its CR LF
+        self.garble_next = False       # next reply replaced by non-numeric bytes
+        self._lock = threading.Lock()
+        self._master: int | None = None
+        self._slave: int | None = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name='yost-pty', daemon=True)
+        self.replug()
+        self._thread.start()
+
+    def replug(self) -> None:
+        """Open a fresh pty and point :attr:`link` at it."""
+        with self._lock:
+            self._close_locked()
+            master, slave = os.openpty()
+            tty.setraw(slave)
+            self._master, self._slave = master, slave
+            tmp = self.link.with_name(self.link.name + '.tmp')
+            if tmp.is_symlink() or tmp.exists():
+                tmp.unlink()
+            tmp.symlink_to(os.ttyname(slave))
+            os.replace(tmp, self.link)
+
+    def unplug(self) -> None:
+        """Close the pty (the reader sees a hang-up) and remove the link."""
+        with self._lock:
+            self._close_locked()
+            if self.link.is_symlink():
+                self.link.unlink()
+
+    def _close_locked(self) -> None:
+        for fd in (self._master, self._slave):
+            if fd is not None:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+        self._master = self._slave = None
+
+    def inject(self, data: bytes) -> None:
+        """Write raw bytes to the driver (garbage, a partial line)."""
+        with self._lock:
+            if self._master is not None:
+                os.write(self._master, data)
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            with self._lock:
+                master = self._master
+            if master is None:
+                time.sleep(0.01)
+                continue
+            try:
+                ready, _, _ = select.select([master], [], [], 0.02)
+            except (OSError, ValueError):
+                continue
+            if not ready:
+                continue
+            with self._lock:
+                if self._master != master:
+                    continue
+                try:
+                    data = os.read(master, 4096)
+                except OSError:
+                    data = b''
+                if not data:
+                    continue
+                reply = self.emulator.feed(data)
+                if reply and self.garble_next:
+                    reply, self.garble_next = b'\x13#?x' + reply[::-1], False
+                elif reply and self.truncate_next:
+                    reply, self.truncate_next = reply[:len(reply) // 2], False
+                if reply and not self.silent:
+                    try:
+                        os.write(master, reply)
+                    except OSError:
+                        pass
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=1.0)
+        self.unplug()
+
+
+# ---------------------------------------------------------------------- driver
+@dataclass
+class ImuReading:
+    """One IMU sample: orientation (x, y, z, w), body rates [rad/s], specific force [m/s^2]."""
+
+    orientation_xyzw: np.ndarray
+    angular_velocity_rad_s: np.ndarray
+    linear_acceleration_m_s2: np.ndarray
+
+
+@dataclass
+class ImuErrorCounts:
+    """Counted failures of the serial link (reported in diagnostics)."""
+
+    garbage: int = 0          # bytes that were not a reply, or a reply that did not parse
+    partial_lines: int = 0    # a reply cut off before its CR LF
+    timeouts: int = 0         # no reply at all within the read timeout (silent device)
+    disconnects: int = 0      # the port went away (read/write error, hang-up)
+    open_failures: int = 0    # reopen attempts that failed
+    reconnects: int = 0       # successful reopen after a disconnect
+    good_samples: int = 0
+
+    def as_dict(self) -> dict[str, int]:
+        return dict(self.__dict__)
+
+
+class YostDriver:
+    """Polls a 3-Space sensor over a serial port; never raises on link failures.
+
+    :param port: serial device path (may be a symlink).
+    :param baudrate: Table 3.9 allows 1200-921600 baud.
+    :param timeout_s: read timeout per reply [s].
+    :param reopen_interval_s: wait between reopen attempts after a failure [s].
+    """
+
+    def __init__(self, port: str, baudrate: int = 115200, timeout_s: float = 0.05,
+                 reopen_interval_s: float = 0.2, clock=time.monotonic):
+        self.port = str(port)
+        self.baudrate = int(baudrate)
+        self.timeout_s = float(timeout_s)
+        self.reopen_interval_s = float(reopen_interval_s)
+        self.errors = ImuErrorCounts()
+        self.last_error = ''
+        self._clock = clock
+        self._serial = None
+        self._next_open = 0.0
+        self._ever_opened = False
+
+    @property
+    def connected(self) -> bool:
+        return self._serial is not None
+
+    def _open(self) -> bool:
+        import serial
+        now = self._clock()
+        if now < self._next_open:
+            return False
+        try:
+            self._serial = serial.Serial(self.port, self.baudrate, timeout=self.timeout_s,
+                                         write_timeout=self.timeout_s)
+        except (serial.SerialException, OSError, ValueError) as exc:
+            self.errors.open_failures += 1
+            self.last_error = f'open {self.port}: {exc}'
+            self._next_open = now + self.reopen_interval_s
+            return False
+        if self._ever_opened:
+            self.errors.reconnects += 1
+        self._ever_opened = True
+        return True
+
+    def _drop(self, reason: str) -> None:
+        self.errors.disconnects += 1
+        self.last_error = reason
+        try:
+            self._serial.close()
+        except Exception:  # noqa: BLE001 - closing a dead port may fail in any way
+            pass
+        self._serial = None
+        self._next_open = self._clock() + self.reopen_interval_s
+
+    def _query(self, command: int, n_values: int) -> np.ndarray | None:
+        ser = self._serial
+        stale = ser.in_waiting
+        if stale:
+            ser.read(stale)
+            self.errors.garbage += 1
+        ser.write(encode_command(command))
+        line = ser.read_until(b'\n')
+        if not line:
+            self.errors.timeouts += 1
+            self.last_error = f'no reply to command {command} within {self.timeout_s} s'
+            return None
+        if not line.endswith(b'\n'):
+            self.errors.partial_lines += 1
+            self.last_error = f'partial reply {line[:40]!r} to command {command}'
+            return None
+        try:
+            return parse_reply(line, n_values)
+        except ProtocolError as exc:
+            self.errors.garbage += 1
+            self.last_error = f'command {command}: {exc}'
+            return None
+
+    def poll(self) -> ImuReading | None:
+        """One reading (orientation, gyro, accelerometer), or None after a counted failure."""
+        import serial
+        if self._serial is None and not self._open():
+            return None
+        try:
+            q = self._query(CMD_TARED_QUATERNION, 4)
+            if q is None:
+                return None
+            w = self._query(CMD_CORRECTED_GYRO, 3)
+            if w is None:
+                return None
+            a = self._query(CMD_CORRECTED_ACCEL, 3)
+            if a is None:
+                return None
+        except (serial.SerialException, OSError) as exc:
+            self._drop(f'{self.port}: {exc}')
+            return None
+        norm = float(np.linalg.norm(q))
+        if not 0.9 < norm < 1.1:
+            self.errors.garbage += 1
+            self.last_error = f'quaternion norm {norm:.3f} is not 1'
+            return None
+        self.errors.good_samples += 1
+        return ImuReading(q / norm, w, a * STANDARD_GRAVITY_M_S2)
+
+    def close(self) -> None:
+        if self._serial is not None:
+            try:
+                self._serial.close()
+            except Exception:  # noqa: BLE001
+                pass
+            self._serial = None

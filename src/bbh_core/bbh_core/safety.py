@@ -1,0 +1,268 @@
+"""Safety layer of the hardware I/O path: watchdog, latch, e-stop, soft limits, sensor faults.
+
+Pure logic, no ROS: ``bbh_hw`` feeds it one DAQ sample and at most one valve
+command per control period and writes whatever :meth:`SafetySupervisor.drive_for_period`
+returns.  Time is counted in DAQ sample periods (period index ``k``), never
+in wall-clock time, so a lock-step run is deterministic and a run on the
+robot trips after the same number of periods.
+
+Conventions: ``drive`` is the normalised valve command of shape
+(n_actuators,), 1.0 = rated spool current (see :class:`bbh_core.daq.Calibration`);
+a drive > 0 extends the piston (position + = extension, 0 at mid-stroke).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class SafetyLimits:
+    """Limits of the safety layer.
+
+    :param watchdog_periods: a command older than this many control periods
+        trips the watchdog (default 3).
+    :param half_stroke_m: half the cylinder stroke [m] (Table 3.3: 80 mm stroke).
+    :param soft_limit_margin_m: within this distance of either end, a drive
+        further into that end is refused [m].
+    :param pot_limit_v: largest physically possible potentiometer voltage
+        magnitude [V]: 5 V across the pot, 0 V at mid-stroke (Table 3.6,
+        §3.1.3.1), so ±2.5 V.
+    :param pressure_max_v: top of the pressure transducer output [V] (Table 3.8: 0-5 V).
+    :param sensor_tolerance_v: allowance beyond the physical range before a
+        reading is called a sensor fault (noise, converter LSB) [V].
+    """
+
+    watchdog_periods: int
+    half_stroke_m: float
+    soft_limit_margin_m: float
+    pot_limit_v: float
+    pressure_max_v: float
+    sensor_tolerance_v: float
+
+    def __post_init__(self):
+        if self.watchdog_periods < 1:
+            raise ValueError(f'watchdog_periods must be >= 1, got {self.watchdog_periods}')
+        if not 0.0 <= self.soft_limit_margin_m < self.half_stroke_m:
+            raise ValueError(f'soft_limit_margin_m {self.soft_limit_margin_m} must lie in '
+                             f'[0, half stroke {self.half_stroke_m})')
+
+
+@dataclass
+class SafetyCounters:
+    """Error counts reported in diagnostics."""
+
+    nan_commands: int = 0
+    soft_limit_refusals: int = 0
+    sensor_faults: int = 0
+    watchdog_trips: int = 0
+    writer_faults: int = 0
+    refused_while_latched: int = 0
+    late_commands: int = 0
+    per_sensor: dict = field(default_factory=dict)
+
+
+class SafetySupervisor:
+    """Decides the valve drive of every control period.
+
+    Rules, each applied by :meth:`drive_for_period`:
+
+    * before the first command, and while a fault is latched: every valve at null;
+    * watchdog: a last command more than ``watchdog_periods`` periods old
+      latches ``watchdog`` and nulls every valve until :meth:`reset`;
+    * a NaN/inf command is refused (counted) and that period's drive is null;
+    * soft limits: a drive further into an end stop within the margin is set
+      to 0 for that actuator (counted);
+    * :meth:`check_sensors` latches a sensor fault for a pot or pressure
+      voltage outside its physical range (broken wire, over-range);
+    * :meth:`estop` and :meth:`latch` latch a named cause.
+    """
+
+    def __init__(self, names: list[str], limits: SafetyLimits):
+        self.names = list(names)
+        self.n = len(self.names)
+        self.limits = limits
+        self.counters = SafetyCounters()
+        self.fault: str | None = None
+        self.fault_period: int | None = None
+        self.last_command_period: int | None = None
+        self._drive = np.zeros(self.n)
+        self._null = np.zeros(self.n)
+
+    # ------------------------------------------------------------------ inputs
+    def record_command(self, period_index: int, drive) -> str | None:
+        """Take one valve command; returns the reason it was refused, or None.
+
+        A refused (non-finite or wrong-length) command still proves the
+        controller alive, so it refreshes the watchdog, but its drive is null.
+        """
+        d = np.asarray(drive, dtype=float)
+        self.last_command_period = int(period_index)
+        if d.shape != (self.n,):
+            self.counters.nan_commands += 1
+            self._drive = self._null.copy()
+            return f'command has {d.size} values, expected {self.n} ({", ".join(self.names)})'
+        bad = [f'{name}={value!r}' for name, value in zip(self.names, d.tolist())
+               if not math.isfinite(value)]
+        if bad:
+            self.counters.nan_commands += 1
+            self._drive = self._null.copy()
+            return f'non-finite command {", ".join(bad)}; valves set to null'
+        self._drive = d.copy()
+        return None
+
+    def check_sensors(self, period_index: int, pot_v: np.ndarray,
+                      pressure_v: np.ndarray) -> str | None:
+        """Latch a sensor fault for out-of-range readings; returns the cause or None.
+
+        :param pot_v: potentiometer voltages, shape (n_actuators,) [V].
+        :param pressure_v: pressure transducer voltages, shape (n_actuators,) [V].
+        """
+        lim, tol = self.limits, self.limits.sensor_tolerance_v
+        cause = None
+        for name, v in zip(self.names, np.asarray(pot_v, dtype=float).tolist()):
+            if not abs(v) <= lim.pot_limit_v + tol:
+                cause = (f'sensor fault: {name} potentiometer reads {v:.3f} V, outside its '
+                         f'physical range ±{lim.pot_limit_v:g} V (broken wire?)')
+                self._count_sensor(f'{name}.position')
+                break
+        if cause is None:
+            for name, v in zip(self.names, np.asarray(pressure_v, dtype=float).tolist()):
+                if not -tol <= v <= lim.pressure_max_v + tol:
+                    cause = (f'sensor fault: {name} pressure reads {v:.3f} V, outside the '
+                             f'transducer range 0-{lim.pressure_max_v:g} V')
+                    self._count_sensor(f'{name}.pressure')
+                    break
+        if cause is not None:
+            self.counters.sensor_faults += 1
+            self.latch(period_index, cause)
+        return cause
+
+    def _count_sensor(self, key: str) -> None:
+        self.counters.per_sensor[key] = self.counters.per_sensor.get(key, 0) + 1
+
+    def latch(self, period_index: int, cause: str) -> None:
+        """Latch a fault (the first cause is kept until :meth:`reset`)."""
+        if self.fault is None:
+            self.fault = cause
+            self.fault_period = int(period_index)
+
+    def estop(self, period_index: int) -> None:
+        """Emergency stop: valves to null, latched."""
+        self.latch(period_index, 'e-stop requested')
+
+    def reset(self) -> str | None:
+        """Clear the latched fault; returns the cleared cause.
+
+        The watchdog restarts: commands older than the reset do not count.
+        """
+        cause = self.fault
+        self.fault = None
+        self.fault_period = None
+        self.last_command_period = None
+        self._drive = self._null.copy()
+        return cause
+
+    # ------------------------------------------------------------------ output
+    def command_age(self, period_index: int) -> int | None:
+        """Periods since the last command (0 = a command for this period), None if none yet."""
+        if self.last_command_period is None:
+            return None
+        return int(period_index) - self.last_command_period
+
+    def drive_for_period(self, period_index: int, piston_position_m: np.ndarray) -> np.ndarray:
+        """The drive to apply over period ``period_index``, shape (n_actuators,).
+
+        :param piston_position_m: measured positions of this period [m], 0 = mid-stroke.
+        """
+        if self.fault is not None:
+            return self._null.copy()
+        age = self.command_age(period_index)
+        if age is None:
+            return self._null.copy()
+        if age > self.limits.watchdog_periods:
+            self.counters.watchdog_trips += 1
+            self.latch(period_index, f'watchdog: no valve command since period '
+                                     f'{self.last_command_period} ({age} periods, limit '
+                                     f'{self.limits.watchdog_periods})')
+            return self._null.copy()
+        return self.apply_soft_limits(self._drive, piston_position_m)
+
+    def apply_soft_limits(self, drive: np.ndarray, piston_position_m: np.ndarray) -> np.ndarray:
+        """Zero each drive that pushes further into an end stop within the margin."""
+        edge = self.limits.half_stroke_m - self.limits.soft_limit_margin_m
+        y = np.asarray(piston_position_m, dtype=float)
+        d = np.array(drive, dtype=float)
+        into_end = ((y >= edge) & (d > 0.0)) | ((y <= -edge) & (d < 0.0))
+        if into_end.any():
+            self.counters.soft_limit_refusals += int(into_end.sum())
+            d[into_end] = 0.0
+        return d
+
+
+def dither_volts(period_index: int, control_period_s: float, amplitude_v: float,
+                 frequency_hz: float) -> float:
+    """Sinusoidal valve dither for period k [V]: A·sin(2π f k dt).
+
+    Thesis §4.3.1: 10% of the maximum drive amplitude at 120 Hz.  The phase
+    comes from the period index only, so lock-step runs stay deterministic.
+    """
+    if amplitude_v == 0.0:
+        return 0.0
+    return amplitude_v * math.sin(2.0 * math.pi * frequency_hz * period_index * control_period_s)
+
+
+def check_single_writer(publishers: list[str], allowed: int = 1) -> str | None:
+    """Cause string if more than ``allowed`` publishers write the command topic, else None.
+
+    :param publishers: fully qualified node names of the publishers.
+    """
+    if len(publishers) > allowed:
+        return (f'single writer violated: {len(publishers)} publishers on the valve command '
+                f'topic ({", ".join(sorted(publishers))}); commands refused')
+    return None
+
+
+class JitterStats:
+    """Loop period statistics from wall-clock sample arrival times.
+
+    Keeps a bounded window of periods [s]; percentiles use numpy's default
+    (linear) interpolation.
+    """
+
+    def __init__(self, nominal_period_s: float, window: int = 100_000):
+        self.nominal_period_s = nominal_period_s
+        self._buf = np.zeros(window)
+        self._n = 0
+        self._last: float | None = None
+        self.overruns = 0
+
+    def add_arrival(self, t_s: float) -> None:
+        """Record one sample arrival at monotonic time ``t_s`` [s]."""
+        if self._last is not None:
+            self._buf[self._n % self._buf.size] = t_s - self._last
+            self._n += 1
+        self._last = t_s
+
+    def add_overrun(self) -> None:
+        self.overruns += 1
+
+    def periods_s(self) -> np.ndarray:
+        return self._buf[:min(self._n, self._buf.size)].copy()
+
+    def summary(self) -> dict[str, float]:
+        """mean period and jitter |period - nominal| percentiles [s]; empty before 2 arrivals."""
+        p = self.periods_s()
+        if p.size == 0:
+            return {}
+        jitter = np.abs(p - self.nominal_period_s)
+        return {
+            'samples': int(p.size),
+            'period_mean_s': float(p.mean()),
+            'jitter_p50_s': float(np.percentile(jitter, 50)),
+            'jitter_p99_s': float(np.percentile(jitter, 99)),
+            'jitter_max_s': float(jitter.max()),
+            'overruns': int(self.overruns),
+        }

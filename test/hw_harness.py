@@ -1,0 +1,129 @@
+"""Helpers for the bbh_hw system tests: a graph with a recorder, and an rclpy test node.
+
+The test process joins the graph's DDS domain through its own rclpy Context
+(loopback only, like every bbh process) so it can call services, act as a
+stray publisher or stand in for the simulator / controller.
+"""
+from __future__ import annotations
+
+import os
+import threading
+import time
+
+from conftest import BBH1, INSTALL
+
+HW_TOPICS = None   # filled lazily (imports bbh_tools)
+
+
+def start_graph(tmp_path, domain_id, overlay_yaml, roles=('recorder', 'hw', 'controller', 'sim'),
+                sim_params=None, hw_params=None, extra_waits=()):
+    """Start the BBH1 bench graph with a recorder; returns (graph, bag_dir)."""
+    from bbh_tools.graph import Graph, topics_parameter
+    overlay = tmp_path / 'overlay.yaml'
+    overlay.write_text(overlay_yaml)
+    bag = tmp_path / 'bag'
+    graph = Graph(INSTALL, [BBH1, overlay], tmp_path / 'logs', domain_id)
+    waits = ['"/bbh/daq/sample=2"', '"/bbh/daq/command=2"']
+    if 'controller' in roles:
+        waits += ['"/bbh/hw/state=2"', '"/bbh/control/valve_command=2"']
+    waits += [f'"{w}"' for w in extra_waits]
+    for role in roles:
+        if role == 'recorder':
+            graph.start('recorder', {'output_dir': str(bag), 'topics': topics_parameter()})
+        elif role == 'sim':
+            params = {'wait_for_subscribers': '[' + ','.join(waits) + ']',
+                      'startup_settle_s': '2.0'}
+            params.update(sim_params or {})
+            graph.start('sim', params)
+        elif role == 'hw':
+            graph.start('hw', hw_params or {})
+        else:
+            graph.start(role)
+    return graph, bag
+
+
+def wait_for_log(graph, role, text, timeout_s=120.0):
+    deadline = time.monotonic() + timeout_s
+    while text not in graph.log(role):
+        if time.monotonic() > deadline:
+            raise AssertionError(f'{text!r} not in the {role} log after {timeout_s} s:\n'
+                                 f'{graph.log(role)[-2000:]}')
+        if graph.procs[role].poll() is not None:
+            raise AssertionError(f'{role} exited with {graph.procs[role].returncode}:\n'
+                                 f'{graph.log(role)[-2000:]}')
+        time.sleep(0.05)
+
+
+class Probe:
+    """An rclpy node of the test process in the graph's domain, spun in a thread."""
+
+    def __init__(self, domain_id: int, name: str = 'bbh_test_probe'):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        assert os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') == 'LOCALHOST'
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self):
+        while not self._stop.is_set() and self.context.ok():
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def watch_valve_commands(self):
+        """Keep the latest ValveCommand seen on the graph in ``self.latest_command``."""
+        from bbh_msgs.msg import ValveCommand
+        from bbh_tools import node_support as ns
+        self.latest_command = None
+
+        def on_cmd(msg):
+            self.latest_command = msg
+        self._cmd_sub = self.node.create_subscription(ValveCommand, ns.TOPIC_VALVE_COMMAND,
+                                                      on_cmd, ns.lockstep_qos())
+
+    def wait_for_command(self, predicate, timeout_s: float = 120.0):
+        """Block until the latest valve command satisfies ``predicate``; returns it."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            msg = self.latest_command
+            if msg is not None and predicate(msg):
+                return msg
+            if time.monotonic() > deadline:
+                raise AssertionError(f'no matching valve command within {timeout_s} s '
+                                     f'(latest: {msg})')
+            time.sleep(0.002)
+
+    def call_trigger(self, service: str, timeout_s: float = 30.0):
+        from std_srvs.srv import Trigger
+        client = self.node.create_client(Trigger, service)
+        if not client.wait_for_service(timeout_sec=timeout_s):
+            raise AssertionError(f'service {service} not available')
+        future = client.call_async(Trigger.Request())
+        deadline = time.monotonic() + timeout_s
+        while not future.done():
+            if time.monotonic() > deadline:
+                raise AssertionError(f'{service} did not answer')
+            time.sleep(0.01)
+        return future.result()
+
+    def close(self):
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self.node.destroy_node()
+        self.context.try_shutdown()
+
+
+def diag_values(msg) -> dict[str, dict[str, str]]:
+    """{status name: {key: value}} of one DiagnosticArray."""
+    out = {}
+    for st in msg.status:
+        d = {kv.key: kv.value for kv in st.values}
+        d['_level'] = int.from_bytes(st.level, 'little') if isinstance(st.level, bytes) \
+            else int(st.level)
+        d['_message'] = st.message
+        out[st.name] = d
+    return out

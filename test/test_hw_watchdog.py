@@ -1,0 +1,62 @@
+"""kill -9 of the controller in lock-step: bbh_hw nulls the valves within 3 periods of sim time.
+
+Acceptance of the hardware I/O issue, checked from the rosbag2 recording:
+the valves are at null from period j+N+1 on (j = last command, N = 3),
+the fault is latched and visible on /diagnostics, and the simulator keeps
+running to the end of the scenario with every period recorded.
+"""
+import signal
+import numpy as np
+
+from conftest import BBH1
+from hw_harness import Probe, diag_values, start_graph, wait_for_log
+
+DOMAIN = 110
+DURATION_S = 4.0
+WATCHDOG_PERIODS = 3
+
+
+def test_kill_controller_nulls_valves_latches_and_sim_keeps_running(tmp_path):
+    from bbh_tools.bag import read_recording
+    overlay = f'bbh_sim:\n  ros__parameters:\n    duration_s: {DURATION_S}\n'
+    graph, bag = start_graph(tmp_path, DOMAIN, overlay,
+                             extra_waits=['/bbh/control/valve_command=3', '/diagnostics=1'])
+    probe = Probe(DOMAIN)
+    probe.watch_valve_commands()
+    try:
+        with graph:
+            wait_for_log(graph, 'sim', 'graph connected')
+            # kill while the controller drives the valve hard, after the first demand step
+            probe.wait_for_command(lambda m: m.period_index > 700 and abs(m.drive[0]) > 0.05)
+            graph.kill('controller', signal.SIGKILL)
+            assert graph.wait('sim', 300) == 0, graph.log('sim')[-2000:]
+            assert graph.procs['hw'].poll() is None        # the hw node survives too
+    finally:
+        probe.close()
+    data = read_recording(bag, topics=['/bbh/daq/sample', '/bbh/daq/command',
+                                       '/bbh/control/valve_command', '/diagnostics'])
+    n = int(round(DURATION_S / 1e-3))
+    samples = sorted({m.period_index for _, m in data['/bbh/daq/sample']})
+    assert samples == list(range(n))                     # simulator ran every period
+    j = max(m.period_index for _, m in data['/bbh/control/valve_command'])
+    assert 200 < j < n - 100, f'controller died at period {j}'
+    volts = {}
+    for _, m in data['/bbh/daq/command']:
+        volts[m.period_index] = np.asarray(m.analog_out_v)
+    assert sorted(volts) == list(range(n))               # every sample was answered
+    # held for at most N periods, null from j + N + 1 to the end
+    after = [k for k in range(j + WATCHDOG_PERIODS + 1, n)]
+    assert all(np.all(volts[k] == 0.0) for k in after)
+    assert np.any(volts[j] != 0.0), 'test needs a non-null command when the controller died'
+    for k in range(j + 1, j + WATCHDOG_PERIODS + 1):
+        assert np.array_equal(volts[k], volts[j])         # held, not yet tripped
+    # fault latched and published, naming the watchdog and the last command period
+    diags = [diag_values(m)['bbh_hw: io'] for _, m in data['/diagnostics']]
+    faulted = [d for d in diags if d['fault']]
+    assert faulted, [d['_message'] for d in diags]
+    assert 'watchdog' in faulted[0]['fault'] and str(j) in faulted[0]['fault']
+    assert int(faulted[0]['fault_period']) == j + WATCHDOG_PERIODS + 1
+    assert faulted[0]['_level'] == 2                      # DiagnosticStatus.ERROR
+    last = diags[-1]
+    assert last['fault'] == faulted[0]['fault'] and int(last['period_index']) >= n - 1000
+    assert int(last['watchdog_trips']) == 1
