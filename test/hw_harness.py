@@ -97,6 +97,35 @@ class Probe:
                                      f'(latest: {msg})')
             time.sleep(0.002)
 
+    def act_as_controller(self, names, drive_of_period):
+        """Answer every HwState with a ValveCommand ``drive_of_period(k)`` for the same period."""
+        from bbh_msgs.msg import HwState, ValveCommand
+        from bbh_tools import node_support as ns
+        qos = ns.lockstep_qos()
+        pub = self.node.create_publisher(ValveCommand, ns.TOPIC_VALVE_COMMAND, qos)
+        self.last_state = None
+
+        def on_state(msg):
+            self.last_state = msg
+            cmd = ValveCommand()
+            cmd.header.stamp = msg.header.stamp
+            cmd.period_index = msg.period_index
+            cmd.names = list(names)
+            cmd.drive = [float(d) for d in drive_of_period(msg.period_index)]
+            pub.publish(cmd)
+        self._state_sub = self.node.create_subscription(HwState, ns.TOPIC_HW_STATE, on_state, qos)
+
+    def wait_for_state(self, predicate, timeout_s: float = 120.0):
+        """Block until the latest HwState satisfies ``predicate``; returns it."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            msg = self.last_state
+            if msg is not None and predicate(msg):
+                return msg
+            if time.monotonic() > deadline:
+                raise AssertionError(f'no matching hw state within {timeout_s} s')
+            time.sleep(0.002)
+
     def call_trigger(self, service: str, timeout_s: float = 30.0):
         from std_srvs.srv import Trigger
         client = self.node.create_client(Trigger, service)

@@ -98,6 +98,7 @@ class HwNode(LifecycleNode):
         self.active = False
         self.pending_k: int | None = None
         self.answer_age: int | None = None
+        self.reported_fault: str | None = None
         self.pending_deadline = 0.0
         self.pending_stamp = None
         self.answered_k = -1
@@ -270,6 +271,7 @@ class HwNode(LifecycleNode):
             self._publish_diagnostics(msg.header.stamp, k)
         if self.io.safety.fault is not None:
             self._answer()                       # latched: null at once
+        self._report_fault_change(k)
 
     def _on_valve_command(self, msg: ValveCommand) -> None:
         if self.io is None or not self.active:
@@ -295,7 +297,6 @@ class HwNode(LifecycleNode):
         k = self.pending_k
         if k is None:
             return
-        had_fault = self.io.safety.fault
         self.answer_age = self.io.safety.command_age(k)
         if self.active:
             volts = self.io.answer(k)
@@ -304,9 +305,19 @@ class HwNode(LifecycleNode):
         self._publish_command(k, volts)
         self.answered_k = k
         self.pending_k = None
-        if self.io.safety.fault is not None and had_fault is None:
-            self.get_logger().error(f'period {k}: FAULT latched: {self.io.safety.fault}')
-            self._publish_diagnostics(self.pending_stamp, k)
+        self._report_fault_change(k)
+
+    def _report_fault_change(self, k: int) -> None:
+        """Log and publish diagnostics at once whenever the latched fault changes."""
+        fault = self.io.safety.fault
+        if fault == self.reported_fault:
+            return
+        self.reported_fault = fault
+        if fault is not None:
+            self.get_logger().error(f'period {k}: FAULT latched: {fault}')
+        stamp = self.pending_stamp if self.pending_stamp is not None else \
+            ns.stamp_from_ns(int(k * self.robot.control_period_s * 1e9))
+        self._publish_diagnostics(stamp, k)
 
     def _publish_command(self, k: int, volts: np.ndarray) -> None:
         cmd = DaqCommand()
@@ -392,7 +403,7 @@ class HwNode(LifecycleNode):
         k = max(self.last_sample_k, 0)
         self.io.safety.estop(k)
         self._answer()
-        self.get_logger().error(f'period {k}: e-stop: valves at null, latched')
+        self._report_fault_change(k)
         response.success, response.message = True, f'e-stop latched at period {k}'
         return response
 
@@ -407,8 +418,10 @@ class HwNode(LifecycleNode):
                                 f'{ns.TOPIC_VALVE_COMMAND}: {", ".join(self.writer_fault_names)}')
             return response
         cleared = self.io.safety.reset()
-        self.get_logger().warning(f'fault reset (was: {cleared})')
-        response.success, response.message = True, f'cleared: {cleared}'
+        k = max(self.last_sample_k, 0)
+        self.get_logger().warning(f'period {k}: fault reset (was: {cleared})')
+        self._report_fault_change(k)
+        response.success, response.message = True, f'reset at period {k}; cleared: {cleared}'
         return response
 
     def _on_zero(self, request, response):
