@@ -1,0 +1,143 @@
+"""Safety layer rules (bbh_core.safety / bbh_core.hwio), counted in DAQ sample periods."""
+import math
+
+import numpy as np
+import pytest
+
+from bbh_core.hwio import HwIo, HwIoConfig
+from bbh_core.safety import (JitterStats, SafetyLimits, SafetySupervisor, check_single_writer,
+                             dither_volts)
+
+LIMITS = SafetyLimits(watchdog_periods=3, half_stroke_m=0.040, soft_limit_margin_m=0.002,
+                      pot_limit_v=2.5, pressure_max_v=5.0, sensor_tolerance_v=0.1)
+MID = np.array([0.0])
+
+
+def test_watchdog_holds_n_periods_then_nulls_and_latches():
+    s = SafetySupervisor(['leg'], LIMITS)
+    assert np.all(s.drive_for_period(0, MID) == 0.0)          # nothing before the first command
+    s.record_command(10, [0.4])
+    for k in (10, 11, 12, 13):                                 # age 0..3: held
+        assert s.drive_for_period(k, MID)[0] == 0.4
+    assert s.drive_for_period(14, MID)[0] == 0.0               # age 4 > 3: tripped
+    assert 'watchdog' in s.fault and 'period 10' in s.fault and s.fault_period == 14
+    s.record_command(15, [0.4])                                # latched: fresh commands ignored
+    assert s.drive_for_period(15, MID)[0] == 0.0
+    assert s.counters.watchdog_trips == 1
+    assert 'watchdog' in s.reset()
+    assert s.drive_for_period(16, MID)[0] == 0.0               # reset restarts the watchdog
+    s.record_command(16, [0.4])
+    assert s.drive_for_period(16, MID)[0] == 0.4
+
+
+def test_nan_and_inf_commands_refused_counted_and_null_for_that_period():
+    s = SafetySupervisor(['a', 'b'], LIMITS)
+    assert s.record_command(0, [0.2, 0.1]) is None
+    reason = s.record_command(1, [0.2, math.inf])
+    assert "b=inf" in reason
+    assert np.all(s.drive_for_period(1, np.zeros(2)) == 0.0)
+    assert s.record_command(2, [math.nan, 0.1]) is not None
+    assert 'has 1 values' in s.record_command(3, [0.2])
+    assert s.counters.nan_commands == 3 and s.fault is None
+    s.record_command(4, [0.2, 0.1])
+    assert s.drive_for_period(4, np.zeros(2)) == pytest.approx([0.2, 0.1])
+
+
+def test_soft_limits_refuse_only_drives_further_into_the_end():
+    s = SafetySupervisor(['a', 'b'], LIMITS)
+    s.record_command(0, [0.5, -0.5])
+    near_top = np.array([0.0385, 0.0385])
+    assert s.drive_for_period(0, near_top) == pytest.approx([0.0, -0.5])
+    near_bottom = np.array([-0.039, 0.0379])
+    assert s.drive_for_period(0, near_bottom) == pytest.approx([0.5, -0.5])
+    s.record_command(1, [-0.5, 0.5])
+    assert s.drive_for_period(1, np.array([-0.0385, 0.0])) == pytest.approx([0.0, 0.5])
+    assert s.counters.soft_limit_refusals == 2
+
+
+@pytest.mark.parametrize('pot_v, p_v, which', [
+    (2.7, 1.0, 'potentiometer'),     # beyond ±2.5 V (Table 3.6: 5 V across the pot)
+    (-9.9, 1.0, 'potentiometer'),    # broken wire to the rail
+    (0.0, 5.3, 'pressure'),          # over the 0-5 V transducer range (Table 3.8)
+    (0.0, -0.5, 'pressure'),
+    (math.nan, 1.0, 'potentiometer'),
+])
+def test_sensor_faults_latch(pot_v, p_v, which):
+    s = SafetySupervisor(['leg'], LIMITS)
+    s.record_command(0, [0.3])
+    assert s.check_sensors(0, np.array([pot_v]), np.array([p_v])) is not None
+    assert which in s.fault and s.drive_for_period(0, MID)[0] == 0.0
+    key = 'leg.position' if which == 'potentiometer' else 'leg.pressure'
+    assert s.counters.per_sensor == {key: 1}
+
+
+def test_in_range_sensors_do_not_fault():
+    s = SafetySupervisor(['leg'], LIMITS)
+    assert s.check_sensors(0, np.array([2.5]), np.array([5.0])) is None
+    assert s.check_sensors(0, np.array([-2.5]), np.array([0.0])) is None
+    assert s.fault is None
+
+
+def test_estop_latches_until_reset():
+    s = SafetySupervisor(['leg'], LIMITS)
+    s.record_command(0, [0.3])
+    s.estop(0)
+    s.record_command(1, [0.3])
+    assert s.drive_for_period(1, MID)[0] == 0.0 and s.fault == 'e-stop requested'
+    s.latch(2, 'another cause')
+    assert s.fault == 'e-stop requested'                       # first cause kept
+
+
+def test_single_writer():
+    assert check_single_writer(['/bbh_controller']) is None
+    cause = check_single_writer(['/bbh_controller', '/stray'])
+    assert '/stray' in cause and '/bbh_controller' in cause
+
+
+def test_dither_10_percent_120_hz_from_the_period_index():
+    """§4.3.1: 10% of the maximum drive (1 V of 10 V) at 120 Hz, phase from k only."""
+    dt = 1e-3
+    k = np.arange(1000)
+    v = np.array([dither_volts(int(i), dt, 1.0, 120.0) for i in k])
+    assert np.max(np.abs(v)) <= 1.0 and np.max(np.abs(v)) > 0.99
+    spectrum = np.abs(np.fft.rfft(v))
+    assert np.fft.rfftfreq(k.size, dt)[np.argmax(spectrum)] == pytest.approx(120.0)
+    assert dither_volts(12345, dt, 1.0, 120.0) == dither_volts(12345, dt, 1.0, 120.0)
+    assert dither_volts(7, dt, 0.0, 120.0) == 0.0
+
+
+def test_hwio_dither_only_on_a_healthy_command_and_never_on_null(bbh1):
+    io = HwIo(bbh1, HwIoConfig(dither_amplitude_fraction=0.1, dither_frequency_hz=120.0))
+    ch = bbh1.daq.valve_channels[0]
+    sample = np.zeros(bbh1.daq.analog_in_channels)
+    sample[bbh1.daq.pressure_channels[0]] = 2.0
+    io.on_sample(0, sample, np.zeros(4))
+    assert np.all(io.answer(0) == 0.0)                          # no command yet: null, no dither
+    io.on_command(2, [0.2])
+    io.on_sample(2, sample, np.zeros(4))
+    expected = 2.0 + 1.0 * math.sin(2 * math.pi * 120.0 * 2e-3)
+    assert io.answer(2)[ch] == pytest.approx(expected, abs=1e-3)
+    io.safety.estop(3)
+    assert np.all(io.answer(3) == 0.0)
+
+
+def test_hwio_sensor_fault_from_a_broken_pot_wire(bbh1):
+    io = HwIo(bbh1, HwIoConfig())
+    io.on_command(0, [0.2])
+    sample = np.zeros(bbh1.daq.analog_in_channels)
+    sample[bbh1.daq.position_channels[0]] = 10.0
+    io.on_sample(0, sample, np.zeros(4))
+    assert 'potentiometer' in io.safety.fault and np.all(io.answer(0) == 0.0)
+
+
+def test_jitter_stats_percentiles_and_overruns():
+    j = JitterStats(1e-3)
+    t = 0.0
+    for i in range(1000):
+        t += 1e-3 + (5e-4 if i % 100 == 0 else 0.0)
+        j.add_arrival(t)
+    j.add_overrun()
+    s = j.summary()
+    assert s['samples'] == 999 and s['overruns'] == 1
+    assert s['jitter_p50_s'] == pytest.approx(0.0, abs=1e-9)
+    assert s['jitter_max_s'] == pytest.approx(5e-4)
