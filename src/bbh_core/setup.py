@@ -21,5 +21,11 @@ setup(
         'console_scripts': [
 
         ],
+        'bbh.controllers': [
+            'pi_position = bbh_core.control.pi:PiPositionController',
+            'modal = bbh_core.control.modal:ModalController',
+            'sine_excitation = bbh_core.control.sine_excitation:SineExcitationController',
+            'self_excited = bbh_core.control.self_excited:SelfExcitedController',
+        ],
     },
 )

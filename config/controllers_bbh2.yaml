@@ -1,0 +1,32 @@
+# Fragment for config/bbh2.yaml (the lead merges it into the controller node's section): parameters of
+# the BBH2 controllers modal, sine_excitation and self_excited (ctrl helper).  Every value names its source.
+# Actuator names follow the shared convention actuators.names: [left_leg, right_leg, hip].
+bbh_controller:
+  ros__parameters:
+    switchable_controllers: [modal, sine_excitation, self_excited]  # issue 4: controllers of §4.3 / §5.2
+    modal:
+      leg_actuators: [left_leg, right_leg]      # §4.3.1: average = mean, roll = first - second (Fig 4.11)
+      hip_actuator: hip                         # Paper 3 §15: hip actuator held by a PI loop (45 deg hip angle)
+      average_kp_per_m: 320.0                   # Table 5.2: K_p of the BBH2 leg position loop
+      average_ki_per_s_m: 120.0                 # Table 5.2: K_i of the BBH2 leg position loop
+      roll_kp_per_m: 320.0                      # estimate: as the average loop (Table 5.2); Fig 4.11 gives no roll gains
+      roll_ki_per_s_m: 120.0                    # estimate: as the average loop (Table 5.2)
+      hip_kp_per_m: 320.0                       # estimate: as the leg loop (Table 5.2); no hip gain in the thesis
+      hip_ki_per_s_m: 120.0                     # estimate: as the leg loop (Table 5.2)
+      roll_demand_m: 0.0                        # §4.3.1: zero roll demand synchronises the legs
+      hip_demand_m: 0.0                         # Paper 3 §15: 45 deg hip angle with the hip actuator at mid-stroke (estimator thigh_angle_at_mid_rad)
+      output_limit: 1.0                         # §3.3.1: drive saturates at the rated valve current
+      anti_windup_time_constant_s: 0.02         # estimate: as pi_position (§3.3.1 anti-windup, 20 control periods)
+      dither_amplitude: 0.1                     # §4.3.1: dither 10 % of the maximum valve drive
+      dither_frequency_hz: 120.0                # §4.3.1: dither at 120 Hz
+    sine_excitation:
+      amplitude_m: 0.002                        # §4.3.2: 2 mm sinusoidal average-position demand
+      frequency_hz: 3.0                         # §4.3.2: 1, 2 and 3 Hz tested; 3 Hz = BBH2 resonance (Fig 4.15)
+      offset_m: 0.0                             # §4.3.2: legs initially at mid-stroke
+    self_excited:
+      force_gain_m_per_n: 5.0e-3                # Table 5.2: K_u
+      saturation_limit: 0.02                    # §5.2.3: S = 0.01 to 0.03 tested; above S_t = 0.0133 (eq 5-38) the robot hops
+      high_pass_cutoff_rad_s: 1.885             # Table 5.2: omega_u
+      kp_per_m: 320.0                           # Table 5.2: K_p
+      ki_per_s_m: 120.0                         # Table 5.2: K_i
+      offset_m: 0.0                             # Paper 3 §15: leg actuators initially controlled to mid-stroke

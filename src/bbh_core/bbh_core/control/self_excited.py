@@ -1,0 +1,130 @@
+"""Self-excited hopping controller (thesis §5.2.2, Fig 5.8; Paper 3 §14 and Fig 18).
+
+Per control period k (period dt):
+
+1. resultant force F = sum of the two leg actuator forces P_p A_p - P_s A_a
+   (Paper 3 eq 17, ``state.actuator_force_n``), the force the legs exert on
+   the body as in the simple model (eq 5-26), so Table 5.2's K_u applies
+   (lever ratios of the articulated leg are not included);
+2. positive force feedback a = K_u (F - F_0) and saturation a_s = sat_S(a)
+   (eq 5-32); S dictates the hopping height;
+3. command filter (eqs 5-27, 5-28): u_v = s/(s+ω_u) a_s is the command velocity
+   feed-forward, x_d = a_s/(s+ω_u) the position demand; discretised exactly for
+   the held a_s (:class:`~bbh_core.control.filters.CommandFilter`);
+4. PI position loop on the average leg position u_p = K_p e + K_i ∫e dt,
+   e = x_d - y_a (eq 5-29), inside the modal loop that also holds the roll
+   position and the hip (Paper 3 §15: legs synchronised by the modal
+   controller, hip held at 45°);
+5. valve drive of the average mode u_c = u_p + u_v (eq 5-30).
+
+F_0, the static (weight) part of the force, is the force measured when the
+controller engages (first update after :meth:`reset`, or
+:meth:`initialise_from`).  The thesis removes the weight with the high-pass
+filter, but places that filter after the saturation (eq 5-27), where the
+weight alone (K_u M g ≈ 0.74 ≫ S) would hold the saturation at its limit and
+no force variation could pass.  Subtracting the engagement force keeps the
+analysed loop (eq 5-34) unchanged: the describing-function analysis of
+:mod:`bbh_core.analysis.describing_function` applies as it stands.  Engage
+with the robot standing still, legs at mid-stroke, as in the experiment.
+
+The average-position PI gains are this controller's own (Table 5.2: 320 1/m,
+120 1/(s m)); roll, hip, limits and dither come from the ``modal.*`` keys.
+"""
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import numpy as np
+
+from ..params import ParamSpec, RobotParams
+from .filters import CommandFilter
+from .modal import ModalLoop, _sub, modal_specs
+
+
+class SelfExcitedController:
+    """Positive force feedback + saturation + PI position loop + velocity feed-forward.
+
+    State: the command filter state (x_d relative to the offset) :attr:`cmd`,
+    the modal loop integrals, and the force bias :attr:`force_bias_n`
+    (None until engaged).
+    """
+
+    name = 'self_excited'
+
+    def __init__(self, loop: ModalLoop, force_gain_m_per_n: float, saturation_limit: float,
+                 high_pass_cutoff_rad_s: float, offset_m: float):
+        self.loop = loop
+        self.force_gain_m_per_n = force_gain_m_per_n
+        self.saturation_limit = saturation_limit
+        self.offset_m = offset_m
+        self.cmd = CommandFilter(high_pass_cutoff_rad_s, loop.dt_s)
+        self.force_bias_n: float | None = None
+        self.last_demand_m = offset_m
+        self.last_saturation_input = 0.0
+        self.last_command_velocity = 0.0
+
+    @classmethod
+    def specs(cls, prefix: str = 'self_excited') -> list[ParamSpec]:
+        p = prefix
+        f = lambda n, d, **kw: ParamSpec(f'{p}.{n}', 'float', d, **kw)  # noqa: E731
+        return [
+            f('force_gain_m_per_n', 'positive force feedback gain K_u [m/N] (Table 5.2)',
+              minimum=0.0),
+            f('saturation_limit', 'saturation limit S on K_u F [normalised drive] (eq 5-32)',
+              minimum=0.0),
+            f('high_pass_cutoff_rad_s', 'cut-off ω_u of the command filter [rad/s] (Table 5.2)',
+              minimum=0.0, exclusive_minimum=True),
+            f('kp_per_m', 'average-position proportional gain K_p [1/m] (Table 5.2)',
+              minimum=0.0),
+            f('ki_per_s_m', 'average-position integral gain K_i [1/(s m)] (Table 5.2)',
+              minimum=0.0),
+            f('offset_m', 'average position the demand returns to, 0 = mid-stroke [m]'),
+        ] + modal_specs('modal')
+
+    @classmethod
+    def from_values(cls, values: Mapping[str, Any],
+                    robot: RobotParams) -> 'SelfExcitedController':
+        v = _sub(values, cls.specs(cls.name))
+        p = cls.name
+        loop = ModalLoop.from_values(v, robot, 'modal',
+                                     average_gains=(v[f'{p}.kp_per_m'], v[f'{p}.ki_per_s_m']))
+        return cls(loop, v[f'{p}.force_gain_m_per_n'], v[f'{p}.saturation_limit'],
+                   v[f'{p}.high_pass_cutoff_rad_s'], v[f'{p}.offset_m'])
+
+    def reset(self) -> None:
+        self.loop.reset()
+        self.cmd.reset(0.0)
+        self.force_bias_n = None
+
+    def _force_n(self, state) -> float:
+        f = np.asarray(state.actuator_force_n, dtype=float)
+        i1, i2 = self.loop.legs
+        return f[i1] + f[i2]
+
+    def _engage(self, state) -> None:
+        """Bias = present force; demand starts at the present average position."""
+        self.force_bias_n = self._force_n(state)
+        self.cmd.reset(self.loop.modal_positions(state.piston_position_m)[0] - self.offset_m)
+
+    def _command(self, state) -> tuple[float, float, float]:
+        """(x_d [m], u_v [drive], a_s) of this period, without advancing the filter."""
+        a = self.force_gain_m_per_n * (self._force_n(state) - self.force_bias_n)
+        self.last_saturation_input = a
+        a_s = min(self.saturation_limit, max(-self.saturation_limit, a))   # eq 5-32
+        z, u_v = self.cmd.outputs(a_s)                                     # eqs 5-27, 5-28
+        return self.offset_m + z, u_v, a_s
+
+    def update(self, state, t_s: float) -> np.ndarray:
+        if self.force_bias_n is None:
+            self._engage(state)
+        x_d, u_v, a_s = self._command(state)
+        self.last_demand_m = x_d
+        self.last_command_velocity = u_v
+        drive = self.loop.update(x_d, u_v, state.piston_position_m, t_s)   # eqs 5-29, 5-30
+        self.cmd.advance(a_s)
+        return drive
+
+    def initialise_from(self, last_drive, state, t_s: float) -> None:
+        self._engage(state)
+        x_d, u_v, _ = self._command(state)
+        self.loop.initialise(last_drive, x_d, u_v, state.piston_position_m, t_s)
