@@ -299,3 +299,23 @@ def test_self_excited_limit_cycle_matches_describing_function():
         assert got.body_amplitude_m == pytest.approx(pred.body_amplitude_m, rel=0.02)
         amps.append(got.body_amplitude_m)
     assert amps[1] / amps[0] == pytest.approx(2.0, rel=0.02)     # Y proportional to S
+
+
+# --------------------------------------------------------------------------- demand (chirp check)
+
+def test_chirp_demand_frequency_sweeps_linearly_then_holds():
+    from bbh_core.control.demand import make_demand
+    d = make_demand({'demand.kind': 'chirp', 'demand.amplitude_m': 1e-3,
+                     'demand.frequency_hz': 1.0, 'demand.chirp_end_frequency_hz': 5.0,
+                     'demand.chirp_duration_s': 8.0, 'demand.start_s': 1.0})
+    t = np.arange(0.0, 12.0, 1e-4)
+    y = np.array([d(ti) for ti in t])
+    assert np.all(y[t < 1.0] == 0.0)
+    up = np.nonzero((y[:-1] <= 0.0) & (y[1:] > 0.0))[0]
+    tc = t[up]
+    tc = tc[tc > 1.05]
+    f_inst = 1.0 / np.diff(tc)
+    mid = 0.5 * (tc[1:] + tc[:-1]) - 1.0          # time since the sweep started
+    expect = np.where(mid < 8.0, 1.0 + 4.0 * mid / 8.0, 5.0)
+    sel = np.abs(mid - 8.0) > 0.3                 # away from the knee at the sweep end
+    np.testing.assert_allclose(f_inst[sel], expect[sel], rtol=0.01)
