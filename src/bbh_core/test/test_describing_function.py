@@ -120,3 +120,18 @@ def test_nyquist_plot_written(tmp_path, cycle):
     out = tmp_path / 'nyquist.png'
     dfa.nyquist_plot(M, cycle, out)
     assert out.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+
+
+def test_fixed_foot_spring_returns_to_natural_length_at_the_threshold():
+    """Figs 5.14/5.15: with the foot fixed, the spring extension y - x reaches the static
+    deflection Δl (foot would lift off) at S_t; S = 0.01 stays below, S = 0.02 exceeds it."""
+    lift = dfa.lift_off_threshold(M)
+    peaks = {}
+    for s_lim in (0.01, lift.saturation_threshold, 0.02):
+        run = dfa.simulate_fixed_foot(M, s_lim, duration_s=40.0)
+        late = run.time_s > 30.0
+        peaks[s_lim] = np.max(run.body_position_m[late] - run.actuator_position_m[late])
+    assert peaks[0.01] < 0.9 * lift.static_deflection_m
+    assert peaks[lift.saturation_threshold] == pytest.approx(lift.static_deflection_m,
+                                                             rel=0.01)
+    assert peaks[0.02] > 1.3 * lift.static_deflection_m
