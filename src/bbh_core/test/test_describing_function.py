@@ -116,12 +116,6 @@ def test_bad_inputs_name_the_value():
         dfa.simulate_fixed_foot(M, 0.01, dt_s=0.01)
 
 
-def test_nyquist_plot_written(tmp_path, cycle):
-    out = tmp_path / 'nyquist.png'
-    dfa.nyquist_plot(M, cycle, out)
-    assert out.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
-
-
 def test_fixed_foot_spring_returns_to_natural_length_at_the_threshold():
     """Figs 5.14/5.15: with the foot fixed, the spring extension y - x reaches the static
     deflection Δl (foot would lift off) at S_t; S = 0.01 stays below, S = 0.02 exceeds it."""

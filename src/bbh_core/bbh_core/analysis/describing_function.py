@@ -1,4 +1,4 @@
-"""Describing-function analysis of the self-excited hopping controller (thesis §5.2.2, Paper 3 §14).
+"""Describing-function analysis of the self-excited hopping controller (§5.2.2, Paper 3 §14).
 
 The simple model (Fig 5.7 / Fig 5.8): a body of mass M on a spring K with
 damping C, driven at its lower end by a hydraulic actuator whose position x
@@ -446,49 +446,6 @@ def self_check(m: SelfExcitedModel = TABLE_5_2,
                                   initial_body_position_m=0.1 * s_lim)
         rows.append(SelfCheckRow(float(s_lim), limit_cycle(m, s_lim), measure_cycle(run)))
     return rows
-
-
-# --------------------------------------------------------------------------- plot
-
-def nyquist_plot(m: SelfExcitedModel, cycle: LimitCycle, path) -> None:
-    """Write a PNG of the Nyquist plot of H(jω) and -1/N(A) with the point H (Fig 5.9)."""
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-
-    wn = m.natural_frequency_rad_s
-    omega = np.concatenate([np.geomspace(0.05 * wn, 0.9 * wn, 800),
-                            np.linspace(0.9 * wn, 1.1 * wn, 4000),
-                            np.geomspace(1.1 * wn, 100.0 * wn, 800)])
-    h = frequency_response(m, omega)
-    amps = cycle.saturation * np.geomspace(1.0, 50.0 / cycle.saturation, 400)
-    inv = -1.0 / saturation_df(amps, cycle.saturation)
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.8))
-    for ax, zoom in zip(axes, (False, True)):
-        ax.plot(h.real, h.imag, label='H(jω), ω > 0')
-        ax.plot(h.real, -h.imag, ':', color='C0', lw=0.8, label='H(jω), ω < 0')
-        ax.plot(inv, np.zeros_like(inv), color='C3', lw=2.0, label='-1/N(A)')
-        ax.plot([cycle.nyquist_real], [0.0], 'ko')
-        ax.annotate(f'H: ω={cycle.frequency_rad_s:.3f} rad/s\nN(A)={cycle.df_gain:.5f}',
-                    (cycle.nyquist_real, 0.0), textcoords='offset points', xytext=(10, 15))
-        ax.axhline(0.0, color='0.7', lw=0.5)
-        ax.axvline(0.0, color='0.7', lw=0.5)
-        ax.set_xlabel('Re')
-        ax.set_ylabel('Im')
-        ax.grid(True, alpha=0.3)
-        if zoom:
-            r = 1.3 * abs(cycle.nyquist_real)
-            ax.set_xlim(-r, 0.3 * r)
-            ax.set_ylim(-0.8 * r, 0.8 * r)
-            ax.set_title('near the intersection H')
-        else:
-            ax.set_xlim(-3.0, 1.0)
-            ax.set_ylim(-2.0, 2.0)
-            ax.set_title('OLTF (eq 5-34) and -1/DF of the saturation')
-            ax.legend(loc='lower left', fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def with_overrides(m: SelfExcitedModel, **overrides) -> SelfExcitedModel:
