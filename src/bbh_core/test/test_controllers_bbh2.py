@@ -249,7 +249,7 @@ def _fixed_foot_limit_cycle(s_lim, duration_s=40.0):
     """The discrete controller at 1 kHz on the simple fixed-foot model (eqs 5-24, 5-25).
 
     Both legs drive one body (x = mean of the two actuators); each leg carries half of
-    the resultant force M ÿ + M g.  The plant is linear with the drive held over each
+    the resultant force M ÿ + M g.  The controller engages at rest, then the body is kicked.  The plant is linear with the drive held over each
     period, so it is stepped exactly with the matrix exponential.
     """
     m = dfa.TABLE_5_2
@@ -267,7 +267,7 @@ def _fixed_foot_limit_cycle(s_lim, duration_s=40.0):
     phi, gam = E[:4, :4], E[:4, 4:]
     v = config_values(**{'modal.dither_amplitude': 0.0, 'self_excited.saturation_limit': s_lim})
     ctrl = SelfExcitedController.from_values(v, ROBOT)
-    xs = np.array([0.0, 0.0, 0.1 * s_lim, 0.0])
+    xs = np.zeros(4)                  # engage at rest (F_0 = M g), then kick the body
     n = int(round(duration_s / DT))
     y = np.zeros(n)
     a = np.zeros(n)
@@ -281,6 +281,8 @@ def _fixed_foot_limit_cycle(s_lim, duration_s=40.0):
         u = drive[:2]
         a[k], y[k] = ctrl.last_saturation_input, xs[2]
         xs = phi @ xs + gam @ u
+        if k == 0:
+            xs[3] += 2.0 * s_lim
     return np.arange(n) * DT, y, a, ctrl
 
 
@@ -319,3 +321,63 @@ def test_chirp_demand_frequency_sweeps_linearly_then_holds():
     expect = np.where(mid < 8.0, 1.0 + 4.0 * mid / 8.0, 5.0)
     sel = np.abs(mid - 8.0) > 0.3                 # away from the knee at the sweep end
     np.testing.assert_allclose(f_inst[sel], expect[sel], rtol=0.01)
+
+
+def _free_foot_max_extension(s_lim, duration_s=25.0, substeps=5):
+    """Max of (y - x) - Δl over the last 5 s: > 0 means the foot left the ground (eq 5-35).
+
+    Simple model of Fig 5.12 with the controller class at 1 kHz: the spring and damper act
+    only while y - x <= Δl (stance, natural length at y - x = Δl with y, x from the
+    static equilibrium); in flight the body falls freely.  RK4 substeps with the drive held.
+    """
+    m = dfa.TABLE_5_2
+    M, K, C, grav = m.mass_kg, m.spring_stiffness_n_per_m, m.damping_n_s_per_m, m.gravity_m_s2
+    dl = M * grav / K
+    v = config_values(**{'modal.dither_amplitude': 0.0, 'self_excited.saturation_limit': s_lim})
+    ctrl = SelfExcitedController.from_values(v, ROBOT)
+    x1 = x2 = 0.0
+    y, vy = 0.0, 0.0                          # engage at rest (F_0 = M g), kick after 1 ms
+    h = DT / substeps
+    u1 = u2 = 0.0
+    worst = -np.inf
+    n = int(round(duration_s / DT))
+
+    def acc(y, vy, xa, xad):
+        if y - xa <= dl:                                  # stance: spring + damper
+            return (K * (xa - y) + C * (xad - vy)) / M
+        return -grav                                      # flight
+
+    for k in range(n):
+        xa, xad = 0.5 * (x1 + x2), G * 0.5 * (u1 + u2)
+        f_total = (M * grav + K * (xa - y) + C * (xad - vy)) if y - xa <= dl else 0.0
+        drive = ctrl.update(state([x1, x2, 0.0], force=(0.5 * f_total, 0.5 * f_total, 0.0)),
+                            k * DT)
+        u1, u2 = drive[0], drive[1]
+        xad = G * 0.5 * (u1 + u2)
+        if k == 1:
+            vy += 0.2
+        for _ in range(substeps):
+            xa0 = 0.5 * (x1 + x2)
+            k1y, k1v = vy, acc(y, vy, xa0, xad)
+            k2y, k2v = vy + 0.5 * h * k1v, acc(y + 0.5 * h * k1y, vy + 0.5 * h * k1v,
+                                               xa0 + 0.5 * h * xad, xad)
+            k3y, k3v = vy + 0.5 * h * k2v, acc(y + 0.5 * h * k2y, vy + 0.5 * h * k2v,
+                                               xa0 + 0.5 * h * xad, xad)
+            k4y, k4v = vy + h * k3v, acc(y + h * k3y, vy + h * k3v, xa0 + h * xad, xad)
+            y += h / 6 * (k1y + 2 * k2y + 2 * k3y + k4y)
+            vy += h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+            x1 += h * G * u1
+            x2 += h * G * u2
+            if k * DT > duration_s - 5.0:
+                worst = max(worst, y - 0.5 * (x1 + x2) - dl)
+    return worst
+
+
+def test_self_excited_hops_only_above_the_lift_off_threshold():
+    """Figs 5.14/5.15: S = 0.01 < S_t keeps the foot on the ground, S = 0.02 hops, and at
+    S_t the foot only just leaves the ground (measured +0.4 mm)."""
+    s_t = dfa.lift_off_threshold().saturation_threshold
+    assert s_t == pytest.approx(0.0133, rel=0.01)
+    assert abs(_free_foot_max_extension(s_t)) < 1e-3
+    assert _free_foot_max_extension(0.01) < -2e-3       # spring stays compressed by > 2 mm
+    assert _free_foot_max_extension(0.02) > 2e-3        # flight: body 2 mm above touch-down
