@@ -20,6 +20,7 @@ EXECUTABLES = {
     'sim': ('bbh_sim', 'sim_node'),
     'hw': ('bbh_hw', 'hw_node'),
     'controller': ('bbh_control', 'controller_node'),
+    'estimator': ('bbh_control', 'estimator_node'),
     'recorder': ('bbh_tools', 'recorder_node'),
 }
 
