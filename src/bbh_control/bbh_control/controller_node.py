@@ -62,6 +62,8 @@ class ControllerNode(Node):
         self.names = list(self.robot.actuator_names)
         self.dt_s = self.robot.control_period_s
         self.null_drive = [0.0] * len(self.names)
+        self._joint_names: list[str] | None = None      # HwState joint order, cached
+        self._pos_idx: list[int] = []
         self.faults = 0
         qos = ns.lockstep_qos()
         self.command_pub = self.create_publisher(ValveCommand, ns.TOPIC_VALVE_COMMAND, qos)
@@ -79,7 +81,15 @@ class ControllerNode(Node):
 
     def _on_hw_state(self, msg: HwState) -> None:
         try:
-            state = self.builder.build(msg.joints.position,
+            names = list(msg.joints.name)
+            if names != self._joint_names:
+                missing = [n for n in self.names if n not in names]
+                if missing:
+                    raise ValueError(f'HwState joints {names} lack the actuators {missing}')
+                self._pos_idx = [names.index(n) for n in self.names]
+                self._joint_names = names
+            pos = msg.joints.position
+            state = self.builder.build([pos[i] for i in self._pos_idx],
                                        [p.fluid_pressure for p in msg.pressures])
         except ValueError as exc:
             self._answer(msg.header.stamp, msg.period_index, None, exc)

@@ -29,12 +29,12 @@ class FakeHw(Node):
     def _on_cmd(self, msg):
         self.commands.append(msg)
 
-    def publish_state(self, k, y, p):
+    def publish_state(self, k, y, p, names=('leg',), extra=()):
         m = HwState()
         m.period_index = k
         m.header.stamp = ns.stamp_from_ns(k * 1_000_000)
-        m.joints.name = ['leg']
-        m.joints.position = [float(y)]
+        m.joints.name = list(names)
+        m.joints.position = [float(v) for v in extra] + [float(y)]
         m.pressures = [FluidPressure(fluid_pressure=float(p))]
         self.pub.publish(m)
 
@@ -122,3 +122,17 @@ def test_unknown_controller_name_is_a_startup_error(tmp_path, fake_plugin):
     assert exc.value.key == "controller", str(exc.value)
     listed = str(exc.value).split('available controllers: ')[1].split(', ')
     assert 'offset_hold' in listed and 'pi_position' in listed
+
+
+def test_joints_found_by_name_and_bad_state_gets_null_drive(controller_graph):
+    node, hw, ex = controller_graph
+    # an encoder joint listed before the actuator: the position is taken by name
+    hw.publish_state(0, -0.004, 60e5, names=('left_heel', 'leg'), extra=(0.3,))
+    _spin_until(ex, lambda: len(hw.commands) == 1)
+    # 200 1/m * (0 - (-0.004)) = 0.8 (demand 0 before demand.start_s; first integral is 0)
+    assert hw.commands[0].drive[0] == pytest.approx(0.8, abs=1e-12)
+    # a state without the actuator is still answered, once, with null drive
+    hw.publish_state(1, 0.0, 60e5, names=('left_heel',), extra=())
+    _spin_until(ex, lambda: len(hw.commands) == 2)
+    assert hw.commands[1].period_index == 1 and list(hw.commands[1].drive) == [0.0]
+    assert node.faults == 1
