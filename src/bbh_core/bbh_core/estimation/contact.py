@@ -17,8 +17,9 @@ instant it returns to its natural length).  With fewer than two band samples
 the crossing of the off level is interpolated instead.
 
 Hop figures (§5.3.2): stance duration T_s = t_LO − t_TD; flight time
-T_f = t_TD − t_LO(previous); apex height above the touchdown height from a
-ballistic flight, h = g T_f² / 8; forward velocity at touchdown from the foot
+T_f = t_TD − t_LO(previous); apex height from a ballistic flight,
+h = g T_f² / 8, which is the CoG apex above the mean of its lift-off and
+touchdown heights (equal in steady hopping); forward velocity at touchdown from the foot
 position relative to the body CoG (world frame) while the foot is planted:
 v = −d(x_foot − x_CoG)/dt, a least-squares slope over the first
 ``velocity_window_s`` of stance.
