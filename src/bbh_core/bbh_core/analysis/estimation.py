@@ -11,7 +11,10 @@ controller fed by the estimator, and scores the estimate:
 * apex height g T_f²/8 against the body's apex above the mean of its
   lift-off and touchdown heights (target within 10 %);
 * forward velocity at touchdown against ``body_velocity[0]`` (target within
-  0.03 m/s on the planar rig).
+  0.03 m/s on the planar rig).  The estimate assumes a planted toe; on a
+  frictionless ground (e.g. the ``vertical`` rig of config/bbh2.yaml, where
+  the toe slides as the ankle drops) its error is the sliding speed, so
+  score velocity on the planar rig only.
 
 Sensor readings are quantised as the DAQ would deliver them: potentiometer
 through the converter (``daq.converter_bits`` over ±``daq.converter_range_v``
