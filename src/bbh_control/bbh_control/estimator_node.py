@@ -54,8 +54,8 @@ class EstimatorNode(Node):
         if self.values['use_imu']:
             self.imu_sub = self.create_subscription(Imu, self.values['imu_topic'], self._on_imu,
                                                     qos)
-        self.get_logger().info(f'{self.estimator.leg_kind} legs {self.leg_names}, '
-                               f'imu {"on " + self.values["imu_topic"] if self.values["use_imu"] else "off"}')
+        imu = self.values['imu_topic'] if self.values['use_imu'] else 'off'
+        self.get_logger().info(f'{self.estimator.leg_kind} legs {self.leg_names}, imu {imu}')
 
     def _on_imu(self, msg: Imu) -> None:
         q = msg.orientation

@@ -1,4 +1,4 @@
-"""Estimator: BBH2 leg kinematics (eqs 4-1..4-4), contact phases and hop events on synthetic hops."""
+"""Estimator: BBH2 leg kinematics (eqs 4-1..4-4), contact phases, hop events on synthetic hops."""
 import math
 from dataclasses import replace
 
@@ -311,6 +311,8 @@ def test_estimator_rejects_bad_configuration(bbh2_robot):
         HopperEstimator(bbh2_robot, bbh2_values(**{'estimator.off_threshold_m': 2e-3}))
     with pytest.raises(ParamsError, match='telescopic legs need an accumulator'):
         HopperEstimator(bbh2_robot, bbh2_values(**{'estimator.leg_kind': 'telescopic'}))
+    with pytest.raises(ParamsError, match=r'hip_mid_stroke_length_m.*0\.2400 m apart'):
+        HopperEstimator(bbh2_robot, bbh2_values(**{'estimator.hip_mid_stroke_length_m': 0.25}))
     est = HopperEstimator(bbh2_robot, bbh2_values())
     with pytest.raises(ValueError, match='non-finite'):
         est.update(0.0, np.array([0.0, math.nan, 0.0]), np.zeros(3), np.zeros(2))

@@ -1,4 +1,4 @@
-"""The estimator validation harness (bbh_core.analysis.estimation) on an analytic PLANT_API plant."""
+"""Estimator validation harness (bbh_core.analysis.estimation) on an analytic PLANT_API plant."""
 import math
 from dataclasses import replace
 from types import SimpleNamespace

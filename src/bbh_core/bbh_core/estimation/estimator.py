@@ -177,9 +177,10 @@ class HopperEstimator:
             except ValueError as exc:
                 raise ParamsError(f'{prefix}.hip_rod_point_m', str(exc)) from None
             if abs(self.hip_crank.mid_error_m) > 1e-3:
+                apart = self.hip_crank.l_mid + self.hip_crank.mid_error_m
                 raise ParamsError(f'{prefix}.hip_mid_stroke_length_m',
-                                  f'the hip points are {self.hip_crank.l_mid + self.hip_crank.mid_error_m:.4f} m '
-                                  f'apart at thigh_angle_at_mid_rad, not {self.hip_crank.l_mid} m')
+                                  f'the hip points are {apart:.4f} m apart at '
+                                  f'thigh_angle_at_mid_rad, not {self.hip_crank.l_mid} m')
         acts = robot.actuators
         self.piston_area_m2 = np.array([a.piston_area_m2 for a in acts])
         self.annulus_area_m2 = np.array([a.annulus_area_m2 for a in acts])
