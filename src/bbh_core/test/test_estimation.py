@@ -265,6 +265,19 @@ def test_no_events_from_flight_noise_and_impact_chatter():
     assert events[0].time_s == pytest.approx(1.0, abs=2e-3)
 
 
+def test_event_times_interpolated_when_the_band_is_skipped():
+    """A jump through [off, on] within one period: the off-level crossing is interpolated."""
+    det = LegPhaseDetector(0, on_threshold_m=1e-3, off_threshold_m=0.3e-3, min_phase_s=0.0,
+                           velocity_window_s=0.02, gravity_m_s2=G)
+    det.update(0.000, 0.0)
+    ev = det.update(0.001, 2.0e-3)              # 0 -> 2 mm: crosses 0.3 mm at 0.15 ms
+    assert ev.kind == 'touchdown' and ev.time_s == pytest.approx(0.00015, abs=1e-9)
+    det.update(0.002, 2.0e-3)
+    ev = det.update(0.003, 0.0)                 # 2 -> 0 mm: crosses 0.3 mm at 2.85 ms
+    assert ev.kind == 'lift_off' and ev.time_s == pytest.approx(0.00285, abs=1e-9)
+    assert ev.stance_duration_s == pytest.approx(0.0027, abs=1e-9)
+
+
 def test_forward_velocity_at_touchdown(bbh2_robot):
     """Planar hop: the body moves at v while the foot stays planted; the hip swings the leg."""
     v_fwd = 0.24                                   # §5.3.2, Fig 5.19: 0.24 m/s forward

@@ -121,6 +121,8 @@ class LegPhaseDetector:
             (t0, y0), (t1, y1) = below, h[-1]
         elif not rising and band_t:
             (t0, y0), (t1, y1) = (band_t[0], band_y[0]), h[-1]
+        elif not rising and len(h) >= 2:
+            (t0, y0), (t1, y1) = h[-2], h[-1]          # fell through the band in one period
         else:
             t0 = None
         if t0 is not None and y1 != y0:
