@@ -1,4 +1,4 @@
-"""Estimator: BBH2 leg kinematics (eqs 4-1..4-4), contact phases and hop events on synthetic hops."""
+"""Estimator: BBH2 leg kinematics (eqs 4-1..4-4), contact phases, hop events on synthetic hops."""
 import math
 from dataclasses import replace
 
@@ -265,6 +265,19 @@ def test_no_events_from_flight_noise_and_impact_chatter():
     assert events[0].time_s == pytest.approx(1.0, abs=2e-3)
 
 
+def test_event_times_interpolated_when_the_band_is_skipped():
+    """A jump through [off, on] within one period: the off-level crossing is interpolated."""
+    det = LegPhaseDetector(0, on_threshold_m=1e-3, off_threshold_m=0.3e-3, min_phase_s=0.0,
+                           velocity_window_s=0.02, gravity_m_s2=G)
+    det.update(0.000, 0.0)
+    ev = det.update(0.001, 2.0e-3)              # 0 -> 2 mm: crosses 0.3 mm at 0.15 ms
+    assert ev.kind == 'touchdown' and ev.time_s == pytest.approx(0.00015, abs=1e-9)
+    det.update(0.002, 2.0e-3)
+    ev = det.update(0.003, 0.0)                 # 2 -> 0 mm: crosses 0.3 mm at 2.85 ms
+    assert ev.kind == 'lift_off' and ev.time_s == pytest.approx(0.00285, abs=1e-9)
+    assert ev.stance_duration_s == pytest.approx(0.0027, abs=1e-9)
+
+
 def test_forward_velocity_at_touchdown(bbh2_robot):
     """Planar hop: the body moves at v while the foot stays planted; the hip swings the leg."""
     v_fwd = 0.24                                   # §5.3.2, Fig 5.19: 0.24 m/s forward
@@ -311,6 +324,8 @@ def test_estimator_rejects_bad_configuration(bbh2_robot):
         HopperEstimator(bbh2_robot, bbh2_values(**{'estimator.off_threshold_m': 2e-3}))
     with pytest.raises(ParamsError, match='telescopic legs need an accumulator'):
         HopperEstimator(bbh2_robot, bbh2_values(**{'estimator.leg_kind': 'telescopic'}))
+    with pytest.raises(ParamsError, match=r'hip_mid_stroke_length_m.*0\.2400 m apart'):
+        HopperEstimator(bbh2_robot, bbh2_values(**{'estimator.hip_mid_stroke_length_m': 0.25}))
     est = HopperEstimator(bbh2_robot, bbh2_values())
     with pytest.raises(ValueError, match='non-finite'):
         est.update(0.0, np.array([0.0, math.nan, 0.0]), np.zeros(3), np.zeros(2))
