@@ -21,6 +21,7 @@ setup(
         'console_scripts': [
             'recorder_node = bbh_tools.recorder_node:main',
             'analyse = bbh_tools.analyse_cli:main',
+            'bench = bbh_tools.bench:main',
         ],
     },
 )

@@ -5,7 +5,7 @@ import sys
 
 import numpy as np
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -75,9 +75,7 @@ def main(args=None) -> None:
     code = 0
     try:
         node = ControllerNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
+        ns.spin_node(node)
     except ParamsError as exc:
         print(f'[bbh] error: {exc}', file=sys.stderr, flush=True)
         code = 2

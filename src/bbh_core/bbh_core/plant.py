@@ -231,3 +231,41 @@ class BenchLegPlant:
         """P_c of each actuator [Pa], shape (n_actuators,)."""
         _outputs(self.state, self.params, self._out)
         return self._out[:, O_PC].copy()
+
+    def link_segments(self) -> list[tuple[str, tuple[float, float], tuple[float, float]]]:
+        """Schematic of each leg as named world-frame segments [m] (x forward, y up).
+
+        Per actuator ``i`` (drawn side by side, one stroke apart along x): the
+        barrel hangs from the clamped body at y = 0 down to y = -stroke; the
+        piston sits at y = -stroke/2 - piston_position (0 = mid-stroke,
+        + = extension, §3.1.3.1); the rod, one stroke long, runs from the piston
+        down to the foot, drawn as a short horizontal pad.  Only the stroke is
+        a real dimension; the rest is drawing convention, not geometry.
+        """
+        segments = []
+        for i, a in enumerate(self.robot.actuators):
+            x = i * a.stroke_m
+            piston_y = -0.5 * a.stroke_m - float(self.state[i, S_Y])
+            foot_y = piston_y - a.stroke_m
+            half_pad = 0.25 * a.stroke_m
+            segments.append((f'{a.name}_cylinder', (x, 0.0), (x, -a.stroke_m)))
+            segments.append((f'{a.name}_rod', (x, piston_y), (x, foot_y)))
+            segments.append((f'{a.name}_foot', (x - half_pad, foot_y), (x + half_pad, foot_y)))
+        return segments
+
+
+#: Plant class of each rig kind (``robot.rig`` in the params file); other rigs add theirs here.
+PLANTS_BY_RIG = {'bench_leg': BenchLegPlant}
+
+
+def make_plant(robot: RobotParams):
+    """The plant for ``robot.rig.kind``, chosen by the params file, never by the robot name.
+
+    :raises ValueError: naming the rig when no plant implements it.
+    """
+    try:
+        cls = PLANTS_BY_RIG[robot.rig.kind]
+    except KeyError:
+        raise ValueError(f'no plant implements rig {robot.rig.kind!r} (robot.rig); available: '
+                         f'{", ".join(sorted(PLANTS_BY_RIG))}') from None
+    return cls(robot)

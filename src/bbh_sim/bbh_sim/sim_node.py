@@ -1,26 +1,60 @@
 """Plant simulator node: stands in for the DAQ and the sensors at the signal level.
 
-Per control period k it publishes ``/clock`` = k·dt, the raw DAQ sample
-(volts, counts) and the ground truth, then waits for the DAQ command of
+Per control period k it publishes ``/clock`` = k·dt and the raw DAQ sample
+(volts, counts), then the ground truth, and waits for the DAQ command of
 period k before integrating the plant over [k·dt, (k+1)·dt) (lock-step).  A
 command that does not arrive within ``command_timeout_s`` of wall time is
-counted as a miss and the last command is held.
+counted as a miss and the last command is held.  With ``lock_step: false``
+the loop is paced to wall time instead and uses the latest command.
+
+The plant comes from :func:`bbh_core.plant.make_plant`, i.e. from
+``robot.rig`` in the params file.
+
+Topics (all on sim time):
+
+- ``/clock`` (rosgraph_msgs/Clock), ``/bbh/daq/sample`` (bbh_msgs/DaqSample);
+- ``/bbh/sim/plant_state`` (bbh_msgs/PlantState): per-actuator truth
+  (pressures, spool positions, flows, forces);
+- ``/bbh/sim/body_truth`` (bbh_msgs/BodyTruth): body pose and velocity,
+  joints, springs, contacts, published only by plants whose snapshot has them;
+- ``/bbh/sim/markers`` (visualization_msgs/MarkerArray): one line marker per
+  link and foot from ``plant.link_segments()``, every ``1/marker_rate_hz`` of
+  sim time.  Plant (x forward, y up) maps to RViz (x, z), z up.
+
+Services:
+
+- ``~/reset`` (std_srvs/Trigger): at the next period boundary the plant goes
+  back to its initial state and sim time restarts at period 0, so ``/clock``
+  jumps back to 0 (a backward time jump for every sim-time node) and the
+  run continues for ``duration_s`` from there.  Period indices restart at
+  0 too, which restarts a controller's demand (it runs on period_index·dt);
+  controller internal state is not the simulator's to reset.
+- ``~/pause`` (std_srvs/SetBool): ``true`` stops at the next period boundary
+  (no /clock, no samples; the node keeps serving), ``false`` resumes.  A
+  paused lock-step run continues exactly as it would have without the pause.
 """
 from __future__ import annotations
 
+import array
+import json
+import math
 import sys
 import time
 
 import numpy as np
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from geometry_msgs.msg import Point
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
+from std_msgs.msg import ColorRGBA
+from std_srvs.srv import SetBool, Trigger
+from visualization_msgs.msg import Marker, MarkerArray
 
 from bbh_core.daq import Calibration, SensorEmulator
 from bbh_core.params import ParamSpec, ParamsError, validate
-from bbh_core.plant import BenchLegPlant, PlantDivergedError
-from bbh_msgs.msg import DaqCommand, DaqSample, PlantState
+from bbh_core.plant import PlantDivergedError, make_plant
+from bbh_msgs.msg import BodyTruth, DaqCommand, DaqSample, PlantState
 from bbh_tools import node_support as ns
 
 NODE_SPECS = [
@@ -37,13 +71,29 @@ NODE_SPECS = [
               default=[f'{ns.TOPIC_DAQ_SAMPLE}=1']),
     ParamSpec('startup_settle_s', 'float', 'wall-clock pause after the graph connected [s]',
               default=0.5, minimum=0.0),
-    ParamSpec('publish_ground_truth', 'bool', 'publish bbh_msgs/PlantState every period',
+    ParamSpec('publish_ground_truth', 'bool',
+              'publish bbh_msgs/PlantState (and BodyTruth where the plant has it) every period',
               default=True),
+    ParamSpec('marker_rate_hz', 'float',
+              'MarkerArray rate in sim time [Hz]; 0 = no markers', default=30.0, minimum=0.0),
+    ParamSpec('marker_frame_id', 'str', 'frame of the link markers', default='world'),
 ]
+
+TOPIC_BODY_TRUTH = '/bbh/sim/body_truth'
+TOPIC_MARKERS = '/bbh/sim/markers'
+PAUSED_SPIN_S = 0.05        # wake-up while paused: services stay responsive
+MARKER_LINE_WIDTH_M = 0.004
+_LINK_COLOUR = ColorRGBA(r=0.2, g=0.4, b=0.9, a=1.0)
+_FOOT_COLOUR = ColorRGBA(r=0.9, g=0.3, b=0.1, a=1.0)
 
 
 class GraphNotReadyError(RuntimeError):
     """The nodes the simulator waits for did not appear within startup_timeout_s."""
+
+
+def _doubles(values) -> array.array:
+    """float64[] field value without a per-element Python conversion."""
+    return array.array('d', np.ascontiguousarray(values, dtype=np.float64).tobytes())
 
 
 class SimNode(Node):
@@ -60,40 +110,76 @@ class SimNode(Node):
         self.startup_timeout_s = values['startup_timeout_s']
         self.publish_truth = values['publish_ground_truth']
         self.startup_settle_s = values['startup_settle_s']
+        self.marker_frame_id = values['marker_frame_id']
         self.wait_for = []
         for entry in values['wait_for_subscribers']:
             topic, _, count = entry.partition('=')
             if not topic.startswith('/') or not count.isdigit():
                 raise ParamsError('wait_for_subscribers', f'{entry!r} is not "/topic=count"')
             self.wait_for.append((topic, int(count)))
+        dt = self.robot.control_period_s
+        if values['marker_rate_hz'] > 0.0:
+            self.marker_every = max(1, int(round(1.0 / (values['marker_rate_hz'] * dt))))
+        else:
+            self.marker_every = 0
 
-        self.plant = BenchLegPlant(self.robot)
+        try:
+            self.plant = make_plant(self.robot)
+        except ValueError as exc:
+            raise ParamsError('robot.rig', str(exc)) from None
         self.sensors = SensorEmulator(self.robot)
         self.calibration = Calibration(self.robot)
-        self.dt_ns = int(round(self.robot.control_period_s * 1e9))
-        self.n_periods = int(round(self.duration_s / self.robot.control_period_s))
+        self.dt_ns = int(round(dt * 1e9))
+        self.n_periods = int(round(self.duration_s / dt))
         self.held_valve_volts = np.zeros(len(self.robot.actuators))
         self.pending: dict[int, DaqCommand] = {}
         self.missed_commands = 0
-        self.started = False
+        self.paused = False
+        self.reset_requested = False
+        self.resets = 0
+        self.timing = {'integrate_s': 0.0, 'publish_s': 0.0, 'truth_s': 0.0, 'wait_s': 0.0}
+
+        # Messages are built once and refilled each period (publish serialises at the call).
+        self._clock_msg = Clock()
+        self._sample_msg = DaqSample()
+        self._truth_msg = PlantState()
+        self._truth_msg.actuator_names = list(self.robot.actuator_names)
+        self._body_msg = BodyTruth()
 
         qos = ns.lockstep_qos()
         self.clock_pub = self.create_publisher(Clock, '/clock', qos)
         self.sample_pub = self.create_publisher(DaqSample, ns.TOPIC_DAQ_SAMPLE, qos)
         self.truth_pub = self.create_publisher(PlantState, ns.TOPIC_PLANT_STATE, qos)
+        self.body_pub = self.create_publisher(BodyTruth, TOPIC_BODY_TRUTH, qos)
+        self.marker_pub = self.create_publisher(MarkerArray, TOPIC_MARKERS, 10)
         self.command_sub = self.create_subscription(DaqCommand, ns.TOPIC_DAQ_COMMAND,
                                                     self._on_command, qos)
-        self.executor_ = SingleThreadedExecutor()
+        self.reset_srv = self.create_service(Trigger, '~/reset', self._on_reset)
+        self.pause_srv = self.create_service(SetBool, '~/pause', self._on_pause)
+        self.executor_ = ns.make_executor()
         self.executor_.add_node(self)
         self.get_logger().info(
             f'{self.robot.name} on rig {self.robot.rig.kind}: {self.n_periods} periods of '
-            f'{self.robot.control_period_s * 1e3:g} ms, lock_step={self.lock_step}')
+            f'{dt * 1e3:g} ms, lock_step={self.lock_step}')
 
     # ------------------------------------------------------------------ callbacks
     def _on_command(self, msg: DaqCommand) -> None:
         self.pending[msg.period_index] = msg
 
-    # ------------------------------------------------------------------ main loop
+    def _on_reset(self, _request, response):
+        self.reset_requested = True
+        response.success = True
+        response.message = ('plant reset to its initial state and sim time to 0 at the next '
+                            'period boundary')
+        return response
+
+    def _on_pause(self, request, response):
+        self.paused = bool(request.data)
+        response.success = True
+        response.message = 'paused' if self.paused else 'running'
+        return response
+
+    # ------------------------------------------------------------------ start-up
     def _graph_ready(self) -> bool:
         if self.count_publishers(ns.TOPIC_DAQ_COMMAND) < 1:
             return False
@@ -116,85 +202,177 @@ class SimNode(Node):
         while time.monotonic() < settle_end:
             self.executor_.spin_once(timeout_sec=0.05)
 
-    def _publish_period(self, k: int) -> None:
-        stamp = ns.stamp_from_ns(k * self.dt_ns)
-        self.clock_pub.publish(Clock(clock=stamp))
-        truth = self.plant.snapshot()
-        sample = DaqSample()
-        sample.header.stamp = stamp
-        sample.period_index = k
-        sample.analog_in_v = self.sensors.analog_inputs_v(truth.piston_position_m,
-                                                          truth.piston_pressure_pa).tolist()
-        sample.encoder_counts = self.sensors.encoder_counts().tolist()
-        self.sample_pub.publish(sample)
-        if self.publish_truth:
-            gt = PlantState()
-            gt.header.stamp = stamp
-            gt.period_index = k
-            gt.actuator_names = list(self.robot.actuator_names)
-            gt.piston_position_m = truth.piston_position_m.tolist()
-            gt.piston_velocity_m_s = truth.piston_velocity_m_s.tolist()
-            gt.piston_pressure_pa = truth.piston_pressure_pa.tolist()
-            gt.valve_outlet_pressure_pa = truth.valve_outlet_pressure_pa.tolist()
-            gt.spool_position = truth.spool_position.tolist()
-            gt.valve_flow_m3_s = truth.valve_flow_m3_s.tolist()
-            gt.friction_force_n = truth.friction_force_n.tolist()
-            gt.hydraulic_force_n = truth.hydraulic_force_n.tolist()
-            gt.valve_drive_a = truth.valve_drive_a.tolist()
-            self.truth_pub.publish(gt)
+    def handshake(self) -> DaqCommand | None:
+        """Repeat period 0 until the chain answers once (DDS matching settles).
 
-    def _await_command(self, k: int, timeout_s: float) -> DaqCommand | None:
-        deadline = time.monotonic() + timeout_s
-        while k not in self.pending:
-            remaining = deadline - time.monotonic()
-            if remaining <= 0.0:
-                return None
-            self.executor_.spin_once(timeout_sec=min(remaining, 0.05))
-        cmd = self.pending.pop(k)
-        for stale in [i for i in self.pending if i < k]:
-            del self.pending[stale]
-        return cmd
-
-    def run(self) -> int:
-        """Run the scenario; returns the process exit code."""
-        self.wait_for_graph()
-        # Handshake: repeat period 0 until the chain answers once (DDS matching settles).
-        while True:
+        :returns: the command of period 0, or None if ROS shut down.
+        """
+        while rclpy.ok(context=self.context):
             self._publish_period(0)
             first = self._await_command(0, 0.25)
             if first is not None:
-                break
-            if not rclpy.ok():
-                return 1
-        self.get_logger().info('graph connected, running')
-        wall_start = time.monotonic()
-        cmd = first
-        for k in range(self.n_periods):
-            if k > 0:
-                self._publish_period(k)
-                if self.lock_step:
-                    cmd = self._await_command(k, self.command_timeout_s)
-                else:
-                    cmd = self._latest_command()
-                    self._pace(wall_start, k)
-                if cmd is None and self.lock_step:
+                return first
+        return None
+
+    # ------------------------------------------------------------------ one period
+    def _publish_period(self, k: int) -> None:
+        """/clock and the DAQ sample of period k: the lock-step critical path."""
+        t0 = time.perf_counter()
+        t_ns = k * self.dt_ns
+        clock = self._clock_msg
+        clock.clock.sec, clock.clock.nanosec = divmod(t_ns, 1_000_000_000)
+        self.clock_pub.publish(clock)
+        truth = self.plant.snapshot()
+        sample = self._sample_msg
+        sample.header.stamp = clock.clock
+        sample.period_index = k
+        sample.analog_in_v = _doubles(self.sensors.analog_inputs_v(truth.piston_position_m,
+                                                                   truth.piston_pressure_pa))
+        sample.encoder_counts = array.array('I', self.sensors.encoder_counts().tobytes())
+        self.sample_pub.publish(sample)
+        t1 = time.perf_counter()
+        # Off the critical path: hw and the controller work on the sample meanwhile.
+        if self.publish_truth:
+            self._publish_truth(k, truth, clock.clock)
+        if self.marker_every and k % self.marker_every == 0:
+            self.marker_pub.publish(self.markers(clock.clock))
+        self.timing['publish_s'] += t1 - t0
+        self.timing['truth_s'] += time.perf_counter() - t1
+
+    def _publish_truth(self, k: int, truth, stamp) -> None:
+        gt = self._truth_msg
+        gt.header.stamp = stamp
+        gt.period_index = k
+        gt.piston_position_m = _doubles(truth.piston_position_m)
+        gt.piston_velocity_m_s = _doubles(truth.piston_velocity_m_s)
+        gt.piston_pressure_pa = _doubles(truth.piston_pressure_pa)
+        gt.valve_outlet_pressure_pa = _doubles(truth.valve_outlet_pressure_pa)
+        gt.spool_position = _doubles(truth.spool_position)
+        gt.valve_flow_m3_s = _doubles(truth.valve_flow_m3_s)
+        gt.friction_force_n = _doubles(truth.friction_force_n)
+        gt.hydraulic_force_n = _doubles(truth.hydraulic_force_n)
+        gt.valve_drive_a = _doubles(truth.valve_drive_a)
+        self.truth_pub.publish(gt)
+        body = fill_body_truth(self._body_msg, truth, stamp, k)
+        if body is not None:
+            self.body_pub.publish(body)
+
+    def markers(self, stamp) -> MarkerArray:
+        """One LINE_LIST marker per link/foot segment of the plant (RViz x, z = plant x, y)."""
+        out = MarkerArray()
+        for i, (name, (x0, y0), (x1, y1)) in enumerate(self.plant.link_segments()):
+            m = Marker()
+            m.header.stamp = stamp
+            m.header.frame_id = self.marker_frame_id
+            m.ns = name
+            m.id = i
+            m.type = Marker.LINE_LIST
+            m.action = Marker.ADD
+            m.pose.orientation.w = 1.0
+            m.scale.x = MARKER_LINE_WIDTH_M
+            m.color = _FOOT_COLOUR if name.endswith('foot') else _LINK_COLOUR
+            m.points = [Point(x=float(x0), y=0.0, z=float(y0)),
+                        Point(x=float(x1), y=0.0, z=float(y1))]
+            out.markers.append(m)
+        return out
+
+    def _await_command(self, k: int, timeout_s: float) -> DaqCommand | None:
+        t0 = time.monotonic()
+        deadline = t0 + timeout_s
+        pending = self.pending
+        spin_once = self.executor_.spin_once
+        while k not in pending:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0.0:
+                self.timing['wait_s'] += time.monotonic() - t0
+                return None
+            spin_once(timeout_sec=min(remaining, 0.05))
+        cmd = pending.pop(k)
+        if pending:
+            for stale in [i for i in pending if i < k]:
+                del pending[stale]
+        self.timing['wait_s'] += time.monotonic() - t0
+        return cmd
+
+    def _apply_boundary_requests(self) -> bool:
+        """Handle reset/pause between periods; True if the run restarted at period 0."""
+        while self.paused and not self.reset_requested and rclpy.ok(context=self.context):
+            self.executor_.spin_once(timeout_sec=PAUSED_SPIN_S)
+        if not self.reset_requested:
+            return False
+        self.reset_requested = False
+        self.plant.reset()
+        self.held_valve_volts[:] = 0.0
+        self.pending.clear()
+        self.resets += 1
+        self.get_logger().info(f'reset {self.resets}: plant at its initial state, sim time 0')
+        while self.paused and not self.reset_requested and rclpy.ok(context=self.context):
+            self.executor_.spin_once(timeout_sec=PAUSED_SPIN_S)
+        return True
+
+    def step(self, k: int, cmd: DaqCommand | None) -> DaqCommand | None:
+        """Period k: publish (unless k's sample is already out), get its command, integrate.
+
+        ``cmd`` is the command already received for k (the handshake's period 0),
+        else None.  :returns: the command applied (None = the last one held).
+        :raises PlantDivergedError: from the plant.
+        """
+        if cmd is None:
+            self._publish_period(k)
+            if self.lock_step:
+                cmd = self._await_command(k, self.command_timeout_s)
+                if cmd is None:
                     self.missed_commands += 1
                     self.get_logger().warning(
                         f'period {k}: no command within {self.command_timeout_s} s, holding '
                         f'the last one ({self.missed_commands} missed)')
-            if cmd is not None:
-                self.held_valve_volts = self.calibration.outputs_to_valve_volts(
-                    np.asarray(cmd.analog_out_v))
-            try:
-                self.plant.step_period(self.held_valve_volts)
-            except PlantDivergedError as exc:
-                self.get_logger().error(f'simulation stopped: {exc}')
-                return 3
+            else:
+                cmd = self._latest_command()
+                self._pace(k)
+        if cmd is not None:
+            self.held_valve_volts = self.calibration.outputs_to_valve_volts(cmd.analog_out_v)
+        t0 = time.perf_counter()
+        self.plant.step_period(self.held_valve_volts)
+        self.timing['integrate_s'] += time.perf_counter() - t0
+        return cmd
+
+    # ------------------------------------------------------------------ main loop
+    def run(self) -> int:
+        """Run the scenario; returns the process exit code."""
+        self.wait_for_graph()
+        cmd = self.handshake()
+        if cmd is None:
+            return 1
+        self.get_logger().info('graph connected, running')
+        self._wall_start = wall_start = time.monotonic()
+        cpu_start = time.process_time()
+        k = 0
+        periods_run = 0
+        try:
+            while k < self.n_periods:
+                if self._apply_boundary_requests():
+                    k = 0
+                    cmd = self.handshake()
+                    if cmd is None:
+                        return 1
+                    self._wall_start = time.monotonic() - k * self.robot.control_period_s
+                self.step(k, cmd)
+                cmd = None
+                k += 1
+                periods_run += 1
+        except PlantDivergedError as exc:
+            self.get_logger().error(f'simulation stopped: {exc}')
+            return 3
         wall = time.monotonic() - wall_start
-        sim = self.n_periods * self.robot.control_period_s
+        sim = periods_run * self.robot.control_period_s
         self.get_logger().info(
-            f'done: {self.n_periods} periods, {sim:.3f} s sim in {wall:.3f} s wall '
+            f'done: {periods_run} periods, {sim:.3f} s sim in {wall:.3f} s wall '
             f'(real-time factor {sim / wall:.2f}), missed commands {self.missed_commands}')
+        report = {'periods': periods_run, 'sim_s': sim, 'wall_s': wall,
+                  'cpu_s': time.process_time() - cpu_start,
+                  'missed_commands': self.missed_commands, 'lock_step': self.lock_step}
+        report.update(self.timing)
+        self.get_logger().info('timing ' + json.dumps(report))
         return 0
 
     def _latest_command(self) -> DaqCommand | None:
@@ -206,10 +384,61 @@ class SimNode(Node):
         self.pending.clear()
         return cmd
 
-    def _pace(self, wall_start: float, k: int) -> None:
-        target = wall_start + k * self.robot.control_period_s
+    def _pace(self, k: int) -> None:
+        target = self._wall_start + k * self.robot.control_period_s
         while time.monotonic() < target:
             self.executor_.spin_once(timeout_sec=max(0.0, target - time.monotonic()))
+
+
+def fill_body_truth(msg: BodyTruth, truth, stamp, k: int) -> BodyTruth | None:
+    """Fill ``msg`` from the optional snapshot fields; None if the plant has none of them.
+
+    Body pose (3,) [x_m, y_m, pitch_rad] -> Pose (pitch as a rotation about +z
+    of the x-y sagittal plane); velocity (3,) -> Twist linear.x/.y, angular.z.
+    """
+    body_pose = getattr(truth, 'body_pose', None)
+    joints = getattr(truth, 'joint_position', None)
+    feet = getattr(truth, 'contact_force_n', None)
+    springs = getattr(truth, 'spring_extension_m', None)
+    if body_pose is None and joints is None and feet is None and springs is None:
+        return None
+    msg.header.stamp = stamp
+    msg.period_index = k
+    msg.has_body = body_pose is not None
+    if body_pose is not None:
+        x, y, pitch = (float(v) for v in body_pose)
+        msg.body_pose.position.x, msg.body_pose.position.y = x, y
+        msg.body_pose.orientation.z = math.sin(0.5 * pitch)
+        msg.body_pose.orientation.w = math.cos(0.5 * pitch)
+        vel = getattr(truth, 'body_velocity', None)
+        if vel is not None:
+            msg.body_twist.linear.x, msg.body_twist.linear.y = float(vel[0]), float(vel[1])
+            msg.body_twist.angular.z = float(vel[2])
+    if joints is not None:
+        msg.joints.header.stamp = stamp
+        msg.joints.name = list(getattr(truth, 'joint_names', None) or ())
+        msg.joints.position = _doubles(joints)
+        jv = getattr(truth, 'joint_velocity', None)
+        msg.joints.velocity = _doubles(jv) if jv is not None else array.array('d')
+    for field, value in (('spring_extension_m', springs),
+                         ('heel_angle_rad', getattr(truth, 'heel_angle_rad', None))):
+        setattr(msg, field, _doubles(value) if value is not None else array.array('d'))
+    if feet is not None:
+        f = np.asarray(feet, dtype=float).reshape(-1, 2)
+        msg.contact_tangential_force_n = _doubles(f[:, 0])
+        msg.contact_normal_force_n = _doubles(f[:, 1])
+    pos = getattr(truth, 'foot_position_m', None)
+    if pos is not None:
+        p = np.asarray(pos, dtype=float).reshape(-1, 2)
+        msg.foot_x_m, msg.foot_y_m = _doubles(p[:, 0]), _doubles(p[:, 1])
+    contact = getattr(truth, 'in_contact', None)
+    if contact is not None:
+        msg.in_contact = [bool(c) for c in contact]
+    energy = getattr(truth, 'energy_j', None)
+    if energy:
+        msg.energy_names = list(energy)
+        msg.energy_j = _doubles([float(v) for v in energy.values()])
+    return msg
 
 
 def main(args=None) -> None:

@@ -68,6 +68,7 @@ class Graph:
     log_dir: pathlib.Path
     domain_id: int
     procs: dict[str, subprocess.Popen] = field(default_factory=dict)
+    env: dict[str, str] | None = None       # every node's environment; None = node_environment()
 
     def start(self, role: str, extra_params: dict[str, str] | None = None,
               env: dict[str, str] | None = None) -> subprocess.Popen:
@@ -80,7 +81,7 @@ class Graph:
         self.log_dir.mkdir(parents=True, exist_ok=True)
         log = open(self.log_dir / f'{role}.log', 'w')
         proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
-                                env=env or node_environment(self.domain_id),
+                                env=env or self.env or node_environment(self.domain_id),
                                 start_new_session=True)
         log.close()
         self.procs[role] = proc
@@ -132,11 +133,16 @@ def topics_parameter(topics=BENCH_TOPICS) -> str:
 
 def run_bench_graph(install_dir: pathlib.Path, params_file: pathlib.Path,
                     run_dir: pathlib.Path, domain_id: int, overlay: str = '',
-                    storage_id: str = 'mcap', sim_timeout_s: float = 600.0) -> pathlib.Path:
+                    storage_id: str = 'mcap', sim_timeout_s: float = 600.0,
+                    env_extra: dict[str, str] | None = None, probe=None) -> pathlib.Path:
     """Run sim, hw, controller and recorder as four processes; return the recording dir.
 
     ``overlay`` is extra params-file YAML (e.g. a shorter ``bbh_sim: duration_s``)
     written next to the recording and passed after ``params_file``.
+    ``env_extra`` is added to every node's environment (e.g. ``BBH_EXECUTOR``).
+    ``probe(graph, phase)``, if given, is called with ``'started'`` once every
+    node is started and with ``'sim_exiting'`` when the simulator has exited,
+    before the other nodes are stopped (``./bbh bench`` reads CPU times there).
     """
     run_dir.mkdir(parents=True, exist_ok=True)
     bag_dir = run_dir / 'bag'
@@ -147,6 +153,8 @@ def run_bench_graph(install_dir: pathlib.Path, params_file: pathlib.Path,
         (run_dir / 'overlay.yaml').write_text(overlay)
         files.append(run_dir / 'overlay.yaml')
     graph = Graph(install_dir, files, run_dir / 'logs', domain_id)
+    if env_extra:
+        graph.env = {**node_environment(domain_id), **env_extra}
     with graph:
         graph.start('recorder', {'output_dir': str(bag_dir), 'storage_id': storage_id,
                                  'topics': topics_parameter()})
@@ -156,7 +164,11 @@ def run_bench_graph(install_dir: pathlib.Path, params_file: pathlib.Path,
         graph.start('sim', {'wait_for_subscribers':
                             '["/bbh/daq/sample=2","/bbh/hw/state=2",'
                             '"/bbh/control/valve_command=2","/bbh/daq/command=2"]'})
+        if probe is not None:
+            probe(graph, 'started')
         code = graph.wait('sim', sim_timeout_s)
+        if probe is not None:
+            probe(graph, 'sim_exiting')
         codes = graph.stop()
     bag_dir.mkdir(parents=True, exist_ok=True)
     for f in files:

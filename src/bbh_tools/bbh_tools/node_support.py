@@ -121,6 +121,53 @@ def declare_robot(node):
     return RobotParams.from_values(values, source='ros parameters'), set(values)
 
 
+#: Environment variable choosing the executor of every bbh node (benchmarking only).
+EXECUTOR_ENV = 'BBH_EXECUTOR'
+EXECUTORS = ('events', 'single')
+SPIN_TIMEOUT_S = 0.1        # idle wake-up of spin_node: bounds the reaction to shutdown
+
+
+def make_executor():
+    """The executor every bbh node uses, chosen here and only here.
+
+    ``events`` (default): ``rclpy.experimental.EventsExecutor``, the C++
+    events queue; here it roughly halves the cost of a cross-process hop
+    against the ``single`` SingleThreadedExecutor (../shared/ENVIRONMENT.md;
+    ``./bbh bench`` measures both).  ``BBH_EXECUTOR=single`` selects the
+    latter, for comparison.  MultiThreadedExecutor is never used: it runs
+    ping-pong at tens of Hz on this machine.
+
+    :raises ValueError: naming ``BBH_EXECUTOR`` and its bad value.
+    """
+    kind = os.environ.get(EXECUTOR_ENV, EXECUTORS[0])
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    if kind == 'single':
+        from rclpy.executors import SingleThreadedExecutor
+        return SingleThreadedExecutor()
+    raise ValueError(f'{EXECUTOR_ENV}={kind!r}: expected one of {", ".join(EXECUTORS)}')
+
+
+def spin_node(node) -> None:
+    """Spin ``node`` on :func:`make_executor` until the context shuts down.
+
+    Driven by ``spin_once`` in a loop rather than ``spin()``: one test here
+    saw EventsExecutor.spin() never deliver callbacks (ENVIRONMENT.md).
+    Shutdown (SIGINT) wakes the executor; the caller's ``main()`` handles
+    KeyboardInterrupt / ExternalShutdownException as usual.
+    """
+    import rclpy
+    executor = make_executor()
+    executor.add_node(node)
+    try:
+        while rclpy.ok(context=node.context):
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+    finally:
+        executor.remove_node(node)
+        executor.shutdown()
+
+
 def stamp_from_ns(time_ns: int):
     """builtin_interfaces/Time for an integer nanosecond time."""
     from builtin_interfaces.msg import Time

@@ -31,7 +31,6 @@ from typing import Any, Callable
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -39,7 +38,8 @@ from rclpy.signals import SignalHandlerOptions
 from bbh_core.params import ParamSpec, ParamsError, is_robot_key, validate
 from bbh_tools.bag import STORAGE_IDS, BagError, SegmentedBagWriter, typestore_for_bbh
 from bbh_tools.node_support import (LoopbackRequiredError, declare_schema, fatal,
-                                    reject_unknown_overrides, require_localhost_discovery)
+                                    make_executor, reject_unknown_overrides,
+                                    require_localhost_discovery)
 
 NODE_NAME = 'bbh_recorder'
 SPIN_TIMEOUT_S = 0.02       # idle wake-up: bounds signal latency and the idle flush delay
@@ -172,11 +172,13 @@ class RecorderNode(Node):
     def spin(self) -> None:
         """Spin until shutdown or a stop request, flushing the recording while idle.
 
-        EventsExecutor, driven by ``spin_once`` (ENVIRONMENT.md found its
-        ``spin()`` unreliable): at 5 x 1 kHz it uses about 27 % of a core here,
-        against about 73 % with the SingleThreadedExecutor, both lossless.
+        The shared executor choice (EventsExecutor unless ``BBH_EXECUTOR``
+        says otherwise), driven by ``spin_once`` (ENVIRONMENT.md found its
+        ``spin()`` unreliable): at 5 x 1 kHz EventsExecutor uses about 27 % of
+        a core here, against about 73 % with the SingleThreadedExecutor, both
+        lossless.
         """
-        executor = EventsExecutor()
+        executor = make_executor()
         executor.add_node(self)
         try:
             while rclpy.ok() and not self._stop_requested:
