@@ -78,10 +78,12 @@ bbh_sim:
 bbh_hw:
   ros__parameters:
     backend: sim
+    use_sim_time: false                           # lock-step: time comes from each sample's header; no /clock reader (./bbh bench)
 
 bbh_controller:
   ros__parameters:
     controller: pi_position
+    use_sim_time: false                           # lock-step: time is period_index * dt from the state header; no /clock reader
     pi_position:
       kp_per_m: 200.0                             # §3.3.1
       ki_per_s_m: 200.0                           # §3.3.1

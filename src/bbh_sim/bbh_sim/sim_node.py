@@ -1,7 +1,7 @@
 """Plant simulator node: stands in for the DAQ and the sensors at the signal level.
 
-Per control period k it publishes ``/clock`` = k·dt and the raw DAQ sample
-(volts, counts), then the ground truth, and waits for the DAQ command of
+Per control period k it publishes the raw DAQ sample (volts, counts), then
+``/clock`` = k·dt and the ground truth, and waits for the DAQ command of
 period k before integrating the plant over [k·dt, (k+1)·dt) (lock-step).  A
 command that does not arrive within ``command_timeout_s`` of wall time is
 counted as a miss and the last command is held.  With ``lock_step: false``
@@ -138,6 +138,10 @@ class SimNode(Node):
         self.reset_requested = False
         self.resets = 0
         self.timing = {'integrate_s': 0.0, 'publish_s': 0.0, 'truth_s': 0.0, 'wait_s': 0.0}
+        self._wall_start = 0.0
+        self._cmd: DaqCommand | None = None     # command already received for period k
+        self.k = 0                              # next period to run
+        self.periods_run = 0
 
         # Messages are built once and refilled each period (publish serialises at the call).
         self._clock_msg = Clock()
@@ -216,12 +220,17 @@ class SimNode(Node):
 
     # ------------------------------------------------------------------ one period
     def _publish_period(self, k: int) -> None:
-        """/clock and the DAQ sample of period k: the lock-step critical path."""
+        """The DAQ sample of period k (the lock-step critical path), then /clock, truth, markers.
+
+        /clock k follows sample k: every publish costs about 50 us per matched
+        reader here (``./bbh bench``), and /clock has one reader per sim-time
+        node, so publishing it first delayed the whole chain.  Lock-step nodes
+        take time from the header stamps (period_index·dt), never from /clock.
+        """
         t0 = time.perf_counter()
         t_ns = k * self.dt_ns
         clock = self._clock_msg
         clock.clock.sec, clock.clock.nanosec = divmod(t_ns, 1_000_000_000)
-        self.clock_pub.publish(clock)
         truth = self.plant.snapshot()
         sample = self._sample_msg
         sample.header.stamp = clock.clock
@@ -232,6 +241,7 @@ class SimNode(Node):
         self.sample_pub.publish(sample)
         t1 = time.perf_counter()
         # Off the critical path: hw and the controller work on the sample meanwhile.
+        self.clock_pub.publish(clock)
         if self.publish_truth:
             self._publish_truth(k, truth, clock.clock)
         if self.marker_every and k % self.marker_every == 0:
@@ -294,21 +304,15 @@ class SimNode(Node):
         self.timing['wait_s'] += time.monotonic() - t0
         return cmd
 
-    def _apply_boundary_requests(self) -> bool:
-        """Handle reset/pause between periods; True if the run restarted at period 0."""
-        while self.paused and not self.reset_requested and rclpy.ok(context=self.context):
-            self.executor_.spin_once(timeout_sec=PAUSED_SPIN_S)
-        if not self.reset_requested:
-            return False
+    def _apply_reset(self) -> None:
+        """Plant to its initial state, held command to null, sim time back to period 0."""
         self.reset_requested = False
         self.plant.reset()
         self.held_valve_volts[:] = 0.0
         self.pending.clear()
         self.resets += 1
+        self.k = 0
         self.get_logger().info(f'reset {self.resets}: plant at its initial state, sim time 0')
-        while self.paused and not self.reset_requested and rclpy.ok(context=self.context):
-            self.executor_.spin_once(timeout_sec=PAUSED_SPIN_S)
-        return True
 
     def step(self, k: int, cmd: DaqCommand | None) -> DaqCommand | None:
         """Period k: publish (unless k's sample is already out), get its command, integrate.
@@ -337,39 +341,67 @@ class SimNode(Node):
         return cmd
 
     # ------------------------------------------------------------------ main loop
+    def start(self) -> bool:
+        """Wait for the graph and complete the period-0 handshake; False if ROS shut down."""
+        self.wait_for_graph()
+        self._cmd = self.handshake()
+        if self._cmd is None:
+            return False
+        self.get_logger().info('graph connected, running')
+        self._wall_start = time.monotonic()
+        return True
+
+    def advance(self) -> bool:
+        """Handle a pending reset or pause, then run period ``self.k`` unless paused.
+
+        Requests take effect here, between periods, so a lock-step run is the
+        same with or without pauses.  While paused this only serves callbacks
+        for up to PAUSED_SPIN_S.  :returns: False if ROS shut down during the
+        handshake that follows a reset.
+        :raises PlantDivergedError: from the plant.
+        """
+        if self.reset_requested:
+            self._apply_reset()
+            self._cmd = None
+            if not self.paused:
+                self._cmd = self.handshake()
+                if self._cmd is None:
+                    return False
+            self._wall_start = time.monotonic()
+        if self.paused:
+            self.executor_.spin_once(timeout_sec=PAUSED_SPIN_S)
+            return True
+        if self.k == 0 and self._cmd is None:          # resumed after a reset while paused
+            self._cmd = self.handshake()
+            if self._cmd is None:
+                return False
+            self._wall_start = time.monotonic()
+        self.step(self.k, self._cmd)
+        self._cmd = None
+        self.k += 1
+        self.periods_run += 1
+        return True
+
     def run(self) -> int:
         """Run the scenario; returns the process exit code."""
-        self.wait_for_graph()
-        cmd = self.handshake()
-        if cmd is None:
+        if not self.start():
             return 1
-        self.get_logger().info('graph connected, running')
-        self._wall_start = wall_start = time.monotonic()
+        wall_start = time.monotonic()
         cpu_start = time.process_time()
-        k = 0
-        periods_run = 0
         try:
-            while k < self.n_periods:
-                if self._apply_boundary_requests():
-                    k = 0
-                    cmd = self.handshake()
-                    if cmd is None:
-                        return 1
-                    self._wall_start = time.monotonic() - k * self.robot.control_period_s
-                self.step(k, cmd)
-                cmd = None
-                k += 1
-                periods_run += 1
+            while self.k < self.n_periods:
+                if not self.advance():
+                    return 1
         except PlantDivergedError as exc:
             self.get_logger().error(f'simulation stopped: {exc}')
             return 3
         wall = time.monotonic() - wall_start
-        sim = periods_run * self.robot.control_period_s
+        sim = self.periods_run * self.robot.control_period_s
         self.get_logger().info(
-            f'done: {periods_run} periods, {sim:.3f} s sim in {wall:.3f} s wall '
+            f'done: {self.periods_run} periods, {sim:.3f} s sim in {wall:.3f} s wall '
             f'(real-time factor {sim / wall:.2f}), missed commands {self.missed_commands}')
-        report = {'periods': periods_run, 'sim_s': sim, 'wall_s': wall,
-                  'cpu_s': time.process_time() - cpu_start,
+        report = {'periods': self.periods_run, 'sim_s': sim, 'wall_s': wall,
+                  'cpu_s': time.process_time() - cpu_start, 'resets': self.resets,
                   'missed_commands': self.missed_commands, 'lock_step': self.lock_step}
         report.update(self.timing)
         self.get_logger().info('timing ' + json.dumps(report))

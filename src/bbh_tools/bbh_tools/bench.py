@@ -168,7 +168,8 @@ class _CpuProbe:
 
 
 def bench_graph(install_dir: pathlib.Path, params_file: pathlib.Path, duration_s: float,
-                domain_id: int, executor: str, work_dir: pathlib.Path) -> dict[str, Any]:
+                domain_id: int, executor: str, work_dir: pathlib.Path,
+                overlay: str = '') -> dict[str, Any]:
     """Run the four-process lock-step graph once with ``BBH_EXECUTOR=executor``.
 
     :returns: the real-time factor, the simulator's per-period breakdown [us],
@@ -180,7 +181,7 @@ def bench_graph(install_dir: pathlib.Path, params_file: pathlib.Path, duration_s
 
     probe = _CpuProbe()
     run_dir = work_dir / f'graph-{executor}'
-    overlay = f'bbh_sim:\n  ros__parameters:\n    duration_s: {duration_s}\n'
+    overlay = f'bbh_sim:\n  ros__parameters:\n    duration_s: {duration_s}\n' + overlay
     run_bench_graph(install_dir, params_file, run_dir, domain_id, overlay=overlay,
                     env_extra={EXECUTOR_ENV: executor}, probe=probe)
     log = (run_dir / 'logs' / 'sim.log').read_text()
@@ -190,18 +191,21 @@ def bench_graph(install_dir: pathlib.Path, params_file: pathlib.Path, duration_s
     t = json.loads(match.group(1))
     n = t['periods']
     per = lambda s: s / n * 1e6                                    # noqa: E731  [s] -> [us/period]
-    cpu = {r: per(probe.end[r] - probe.start[r]) for r in probe.end if r in probe.start}
+    cpu = {'sim': per(t['cpu_s'])}
+    cpu.update({r: per(probe.end[r] - probe.start[r]) for r in probe.end
+                if r in probe.start and r != 'sim'})
     round_trip = per(t['truth_s'] + t['wait_s'])
     chain_cpu = cpu.get('hw', float('nan')) + cpu.get('controller', float('nan'))
     return {
         'executor': executor, 'periods': n, 'sim_s': t['sim_s'], 'wall_s': t['wall_s'],
         'real_time_factor': t['sim_s'] / t['wall_s'], 'missed_commands': t['missed_commands'],
         'sim_us': {'plant_integration': per(t['integrate_s']),
-                   'publish_clock_and_sample': per(t['publish_s']),
-                   'publish_ground_truth': per(t['truth_s']),
+                   'snapshot_and_publish_sample': per(t['publish_s']),
+                   'publish_clock_truth_markers': per(t['truth_s']),
                    'wait_for_command': per(t['wait_s']),
                    'period_total': per(t['wall_s'])},
         'process_cpu_us': cpu,
+        'total_cpu_us': sum(cpu.values()),
         'round_trip_us': round_trip,
         'hop_us_beyond_node_cpu': (round_trip - chain_cpu) / N_HOPS,
     }
@@ -238,6 +242,7 @@ def format_report(report: dict[str, Any]) -> str:
         lines.append('  CPU per period of each process [us]:')
         for k, v in g['process_cpu_us'].items():
             lines.append(f'    {k:28s} {_fmt(v):>9s}')
+        lines.append(f'    {"all four":28s} {_fmt(g["total_cpu_us"]):>9s}')
         lines.append(f'  round trip sample -> command: {_fmt(g["round_trip_us"])} us; '
                      f'per hop beyond hw + controller CPU: {_fmt(g["hop_us_beyond_node_cpu"])} us '
                      f'({N_HOPS} hops)')

@@ -1,0 +1,41 @@
+"""``./bbh bench`` command line: the in-process part and its JSON (no speed is asserted)."""
+import json
+import pathlib
+
+import pytest
+
+from bbh_tools import bench
+
+REPO = pathlib.Path(__file__).resolve().parents[3]
+BBH1 = REPO / 'config' / 'bbh1.yaml'
+
+
+def test_json_report_has_every_stage_and_consistent_figures(capsys):
+    code = bench.main(['--params', str(BBH1), '--duration-s', '0.2', '--executors', '',
+                       '--json'])
+    assert code == 0
+    report = json.loads(capsys.readouterr().out)
+    ip = report['in_process']
+    assert (ip['robot'], ip['rig']) == ('bbh1', 'bench_leg')
+    assert ip['sim_s'] == pytest.approx(0.2)
+    assert ip['real_time_factor'] == pytest.approx(ip['sim_s'] / ip['wall_s'])
+    assert set(ip['stage_us']) == {'plant_integration', 'ground_truth_snapshot',
+                                   'sensor_emulation', 'calibration', 'controller'}
+    assert all(v > 0.0 for v in ip['stage_us'].values())
+    assert report['graph'] == []
+
+
+def test_unknown_executor_and_missing_params_are_named(capsys, tmp_path):
+    with pytest.raises(SystemExit):
+        bench.main(['--executors', 'multi'])
+    assert "unknown executor 'multi'" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        bench.main(['--params', str(tmp_path / 'none.yaml')])
+    assert 'none.yaml does not exist' in capsys.readouterr().err
+
+
+def test_executor_choice_is_one_environment_variable(monkeypatch):
+    from bbh_tools import node_support as ns
+    monkeypatch.setenv(ns.EXECUTOR_ENV, 'threads')
+    with pytest.raises(ValueError, match="BBH_EXECUTOR='threads'"):
+        ns.make_executor()
