@@ -12,7 +12,7 @@ import numpy as np
 
 from .daq import Calibration, SensorEmulator
 from .params import RobotParams
-from .plant import BenchLegPlant
+from .plant import make_plant
 
 
 @dataclass
@@ -32,7 +32,7 @@ class Trace:
 
 def run_closed_loop(robot: RobotParams, controller, duration_s: float) -> Trace:
     """Run ``controller`` on the plant for ``duration_s`` [s] and log every period."""
-    plant = BenchLegPlant(robot)
+    plant = make_plant(robot)
     sensors = SensorEmulator(robot)
     cal = Calibration(robot)
     n = int(round(duration_s / robot.control_period_s))

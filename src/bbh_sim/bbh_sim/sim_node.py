@@ -79,8 +79,6 @@ NODE_SPECS = [
     ParamSpec('marker_frame_id', 'str', 'frame of the link markers', default='world'),
 ]
 
-TOPIC_BODY_TRUTH = '/bbh/sim/body_truth'
-TOPIC_MARKERS = '/bbh/sim/markers'
 PAUSED_SPIN_S = 0.05        # wake-up while paused: services stay responsive
 MARKER_LINE_WIDTH_M = 0.004
 _LINK_COLOUR = ColorRGBA(r=0.2, g=0.4, b=0.9, a=1.0)
@@ -154,8 +152,8 @@ class SimNode(Node):
         self.clock_pub = self.create_publisher(Clock, '/clock', qos)
         self.sample_pub = self.create_publisher(DaqSample, ns.TOPIC_DAQ_SAMPLE, qos)
         self.truth_pub = self.create_publisher(PlantState, ns.TOPIC_PLANT_STATE, qos)
-        self.body_pub = self.create_publisher(BodyTruth, TOPIC_BODY_TRUTH, qos)
-        self.marker_pub = self.create_publisher(MarkerArray, TOPIC_MARKERS, 10)
+        self.body_pub = self.create_publisher(BodyTruth, ns.TOPIC_BODY_TRUTH, qos)
+        self.marker_pub = self.create_publisher(MarkerArray, ns.TOPIC_MARKERS, 10)
         self.command_sub = self.create_subscription(DaqCommand, ns.TOPIC_DAQ_COMMAND,
                                                     self._on_command, qos)
         self.reset_srv = self.create_service(Trigger, '~/reset', self._on_reset)

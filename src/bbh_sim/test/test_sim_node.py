@@ -48,7 +48,7 @@ class Responder(Node):
         self.pub = self.create_publisher(DaqCommand, ns.TOPIC_DAQ_COMMAND, qos)
         self.create_subscription(DaqSample, ns.TOPIC_DAQ_SAMPLE, self._on_sample, qos)
         self.create_subscription(Clock, '/clock', self._on_clock, qos)
-        self.create_subscription(MarkerArray, '/bbh/sim/markers', self.markers.append, 10)
+        self.create_subscription(MarkerArray, ns.TOPIC_MARKERS, self.markers.append, 10)
         self.reset_client = self.create_client(Trigger, '/bbh_sim/reset')
         self.pause_client = self.create_client(SetBool, '/bbh_sim/pause')
 

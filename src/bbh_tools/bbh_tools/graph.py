@@ -32,6 +32,7 @@ BENCH_TOPICS = (
     ('/bbh/control/valve_command', 'bbh_msgs/msg/ValveCommand'),
     ('/bbh/control/reference', 'sensor_msgs/msg/JointState'),
     ('/bbh/sim/plant_state', 'bbh_msgs/msg/PlantState'),
+    ('/bbh/sim/body_truth', 'bbh_msgs/msg/BodyTruth'),     # only rigs with a body publish it
 )
 
 
