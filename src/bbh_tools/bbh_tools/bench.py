@@ -290,8 +290,12 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f'--executors: unknown executor {e!r} (choose from {EXECUTORS})')
     if not args.params.is_file():
         parser.error(f'--params: {args.params} does not exist')
-    report = run(args.params, args.duration_s, args.graph_duration_s, executors, args.domain,
-                 args.install)
+    try:
+        report = run(args.params, args.duration_s, args.graph_duration_s, executors,
+                     args.domain, args.install)
+    except ValueError as exc:          # ParamsError, an unknown rig or controller
+        print(f'[bbh] error: {exc}', file=sys.stderr)
+        return 2
     print(json.dumps(report, indent=2) if args.json else format_report(report))
     return 1 if any('error' in g for g in report['graph']) else 0
 
