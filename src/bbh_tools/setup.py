@@ -22,6 +22,7 @@ setup(
             'recorder_node = bbh_tools.recorder_node:main',
             'analyse = bbh_tools.analyse_cli:main',
             'describing_function = bbh_tools.describing_function_cli:main',
+            'bench = bbh_tools.bench:main',
         ],
     },
 )
