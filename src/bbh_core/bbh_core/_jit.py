@@ -22,3 +22,15 @@ def njit(fn):
     if JIT_ENABLED:
         return _numba.njit(cache=True, fastmath=False)(fn)
     return fn
+
+
+def njit_inline(fn):
+    """Like :func:`njit`, but inlined into every caller at numba-IR level.
+
+    For small helpers taking many array arguments: a plain compiled call
+    pays reference-count updates for every array argument, which dominates
+    the cost of the multibody kernel's inner loops.
+    """
+    if JIT_ENABLED:
+        return _numba.njit(cache=True, fastmath=False, inline='always')(fn)
+    return fn

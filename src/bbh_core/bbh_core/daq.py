@@ -52,9 +52,16 @@ class SensorEmulator:
         self._analog = np.zeros(d.analog_in_channels)
         self._counts = np.zeros(d.encoder_channels, dtype=np.uint32)
 
-    def analog_inputs_v(self, piston_position_m: np.ndarray,
-                        piston_pressure_pa: np.ndarray) -> np.ndarray:
-        """ADC voltages, shape (analog_in_channels,) [V]."""
+    def analog_inputs_v(self, piston_position_m, piston_pressure_pa: np.ndarray | None = None
+                        ) -> np.ndarray:
+        """ADC voltages, shape (analog_in_channels,) [V].
+
+        Takes either a :class:`bbh_core.plant.PlantSnapshot` or the two arrays
+        ``piston_position_m``, ``piston_pressure_pa`` (n_actuators,).
+        """
+        if piston_pressure_pa is None:
+            snap = piston_position_m
+            piston_position_m, piston_pressure_pa = snap.piston_position_m, snap.piston_pressure_pa
         s, d = self.robot.sensors, self.robot.daq
         a = np.zeros(d.analog_in_channels)
         a[self._pot_ch] = np.clip(piston_position_m * s.pot_volts_per_m, -self._pot_limit_v,
@@ -62,9 +69,25 @@ class SensorEmulator:
         a[self._p_ch] = np.clip(piston_pressure_pa / s.pressure_pa_per_v, 0.0, s.pressure_max_v)
         return quantise(a, d.converter_bits, d.converter_range_v)
 
-    def encoder_counts(self) -> np.ndarray:
-        """Raw counter values, shape (encoder_channels,); the bench rig has no joint encoders."""
-        return self._counts.copy()
+    def encoder_counts(self, snapshot=None) -> np.ndarray:
+        """Raw counter values, shape (encoder_channels,) (uint32).
+
+        Each encoder joint (``sensors.encoder_joints``, BBH2 heel encoders of
+        §4.1) counts ``encoder_counts_per_rev`` per joint revolution from 0 at
+        the initial posture, wrapping at 2^encoder_bits like the Sensoray
+        526 counters (Table 3.10).  Rigs without encoder joints (the bench)
+        read zeros.
+        """
+        mech = self.robot.mechanism
+        if snapshot is None or mech is None or not mech.encoder_joints \
+                or snapshot.heel_angle_rad is None:
+            return self._counts.copy()
+        cpr = self.robot.sensors.encoder_counts_per_rev
+        wrap = 1 << self.robot.daq.encoder_bits
+        counts = self._counts.copy()
+        raw = np.round(np.asarray(snapshot.heel_angle_rad) * cpr / (2.0 * math.pi)).astype(np.int64)
+        counts[list(mech.encoder_joint_channels)] = np.mod(raw, wrap).astype(np.uint32)
+        return counts
 
 
 class Calibration:
@@ -96,6 +119,20 @@ class Calibration:
                              f'({self.robot.daq.analog_in_channels},)')
         return MeasuredState(a[self._pot_ch] / s.pot_volts_per_m,
                              a[self._p_ch] * s.pressure_pa_per_v)
+
+    def encoder_angles_rad(self, counts: np.ndarray) -> np.ndarray:
+        """Encoder joint angles [rad], shape (n_encoder_joints,), from raw counter values.
+
+        Counts above half the counter range are negative angles (two's
+        complement of the ``daq.encoder_bits`` wide counter).
+        """
+        mech = self.robot.mechanism
+        if mech is None or not mech.encoder_joints:
+            return np.zeros(0)
+        wrap = 1 << self.robot.daq.encoder_bits
+        c = np.asarray(counts, dtype=np.int64)[list(mech.encoder_joint_channels)] % wrap
+        c = np.where(c >= wrap // 2, c - wrap, c)
+        return c * (2.0 * math.pi / self.robot.sensors.encoder_counts_per_rev)
 
     def null_outputs_v(self) -> np.ndarray:
         """DAC voltages with every valve at null, shape (analog_out_channels,)."""

@@ -190,7 +190,10 @@ def _f(name, description, minimum=None, exclusive=True, maximum=None, default=No
                      exclusive_minimum=exclusive, maximum=maximum)
 
 
-RIG_KINDS = ('bench_leg',)
+RIG_KINDS = ('bench_leg', 'fixed_body', 'vertical', 'planar', 'pinned_foot')
+#: rigs that use the multibody robot model (everything except the one-actuator bench)
+ROBOT_RIGS = RIG_KINDS[1:]
+JOINT_KINDS = ('revolute', 'prismatic')
 
 
 def robot_specs(values: Mapping[str, Any]) -> list[ParamSpec]:
@@ -228,11 +231,6 @@ def robot_specs(values: Mapping[str, Any]) -> list[ParamSpec]:
         _f('motor_controller.gain_a_per_v', 'Escon 24/2 voltage-to-current gain K_mc [A/V]', 0.0),
         _f('motor_controller.input_limit_v', 'analog input range +/- [V] (Table 3.5)', 0.0),
         _f('hose.loss_coefficient_m4_per_s_sqrt_n', 'hose loss factor K_h (eq 3-10)', 0.0),
-        _f('accumulator.precharge_pressure_pa', 'gas pre-charge pressure P_0 [Pa] (Table 3.11)',
-           0.0),
-        _f('accumulator.initial_gas_volume_m3', 'initial gas volume V_0 [m^3] (Table 3.11)', 0.0),
-        _f('accumulator.mean_working_pressure_pa', 'mean working pressure P_m [Pa] (eq 3-9)', 0.0),
-        _f('accumulator.adiabatic_index', 'adiabatic index n [-] (eq 3-8)', 1.0, exclusive=False),
         ParamSpec('actuators.names', 'str[]', 'valve-actuator pairs, in DAQ channel order'),
         _f('sensors.pot_volts_per_m', 'potentiometer gain [V/m] (Table 3.6: 5 V over 100 mm)',
            0.0),
@@ -255,17 +253,122 @@ def robot_specs(values: Mapping[str, Any]) -> list[ParamSpec]:
                   minimum=0),
         ParamSpec('daq.valve_channels', 'int[]', 'DAC channel of each valve motor controller',
                   minimum=0),
-        _f('rig.load_mass_kg', 'moving mass on the leg actuator [kg]', 0.0),
         _f('rig.gravity_m_s2', 'gravitational acceleration [m/s^2]', 0.0, exclusive=False),
-        _f('rig.initial_position_m', 'initial piston position, 0 = mid-stroke [m]'),
     ]
-    names = values.get('actuators.names') or ()
+    rig = values.get('robot.rig')
+    if any(values.get(f'actuators.{n}.has_accumulator') is True
+           for n in _names(values, 'actuators.names')):
+        specs += [
+            _f('accumulator.precharge_pressure_pa', 'gas pre-charge pressure P_0 [Pa] (Table 3.11)',
+               0.0),
+                _f('accumulator.initial_gas_volume_m3', 'initial gas volume V_0 [m^3] (Table 3.11)', 0.0),
+                _f('accumulator.mean_working_pressure_pa', 'mean working pressure P_m [Pa] (eq 3-9)', 0.0),
+                _f('accumulator.adiabatic_index', 'adiabatic index n [-] (eq 3-8)', 1.0, exclusive=False),
+        ]
+    if rig in ROBOT_RIGS:
+        specs += mechanism_specs(values)
+    else:
+        specs += [
+            _f('rig.load_mass_kg', 'moving mass on the leg actuator [kg]', 0.0),
+            _f('rig.initial_position_m', 'initial piston position, 0 = mid-stroke [m]'),
+        ]
+    names = _names(values, 'actuators.names')
+    for n in names:
+        specs.append(ParamSpec(f'actuators.{n}.has_accumulator', 'bool',
+                               f'{n}: accumulator on the piston side (BBH1 legs, §3.1)'))
+        specs.append(_f(f'actuators.{n}.trapped_oil_volume_m3',
+                        f'{n}: oil volume between valve and piston V_t [m^3] (eq 4-6)', 0.0))
+        if rig in ROBOT_RIGS:
+            specs += [
+                ParamSpec(f'actuators.{n}.base_body', 'str', f'{n}: body holding the cylinder'),
+                ParamSpec(f'actuators.{n}.base_point_m', 'float[]',
+                          f'{n}: cylinder mount [x, y] in the base body frame [m]'),
+                ParamSpec(f'actuators.{n}.rod_body', 'str', f'{n}: body holding the rod end'),
+                ParamSpec(f'actuators.{n}.rod_point_m', 'float[]',
+                          f'{n}: rod-end mount [x, y] in the rod body frame [m]'),
+                _f(f'actuators.{n}.mid_stroke_length_m',
+                   f'{n}: mount-to-mount length at mid-stroke [m]', 0.0),
+            ]
+    return specs
+
+
+def _names(values: Mapping[str, Any], key: str) -> tuple:
+    names = values.get(key) or ()
     if isinstance(names, (list, tuple)):
-        for n in names:
-            specs.append(ParamSpec(f'actuators.{n}.has_accumulator', 'bool',
-                                   f'{n}: accumulator on the piston side (BBH1 legs, §3.1)'))
-            specs.append(_f(f'actuators.{n}.trapped_oil_volume_m3',
-                            f'{n}: oil volume between valve and piston V_t [m^3] (eq 4-6)', 0.0))
+        return tuple(n for n in names if isinstance(n, str))
+    return ()
+
+
+def _point(name, description):
+    return ParamSpec(name, 'float[]', description)
+
+
+def mechanism_specs(values: Mapping[str, Any]) -> list[ParamSpec]:
+    """Schema of the multibody robot: bodies/joints, springs, feet, ground, rig start."""
+    specs = [
+        ParamSpec('mechanism.bodies', 'str[]',
+                  'rigid bodies in tree order; the first is the base (upper body)'),
+        ParamSpec('springs.names', 'str[]', 'leg springs, one per leg, in leg order',
+                  default=()),
+        ParamSpec('contact.feet', 'str[]', 'ground-contact points, one per leg, in leg order'),
+        _f('ground.normal_stiffness_n_per_m', 'k_y of eq 4-9 [N/m]', 0.0),
+        _f('ground.normal_damping_n_s_per_m', 'b_y of eq 4-9 [N s/m]', 0.0, exclusive=False),
+        _f('ground.tangential_stiffness_n_per_m', 'k_z of eq 4-10 [N/m]', 0.0),
+        _f('ground.tangential_damping_n_s_per_m', 'b_z of eq 4-10 [N s/m]', 0.0,
+           exclusive=False),
+        _f('ground.friction_coefficient',
+           'Coulomb limit |F_z| <= mu F_y of the tangential spring (the toe slides beyond it)',
+           0.0, exclusive=False),
+        _f('rig.initial_clearance_m', 'height of the lowest foot above the ground at t = 0 [m]',
+           0.0, exclusive=False),
+        _f('rig.initial_pitch_rad', 'body pitch at t = 0 [rad]', default=0.0),
+        ParamSpec('sensors.encoder_joints', 'str[]',
+                  'joints read by incremental encoders (BBH2 heel encoders, §4.1)', default=()),
+        ParamSpec('daq.encoder_joint_channels', 'int[]', 'encoder channel of each encoder joint',
+                  default=(), minimum=0),
+    ]
+    bodies = _names(values, 'mechanism.bodies')
+    for i, b in enumerate(bodies):
+        specs += [
+            _f(f'mechanism.{b}.mass_kg', f'{b}: mass [kg]', 0.0),
+            _point(f'mechanism.{b}.com_m', f'{b}: centre of mass [x, y] in its frame [m]'),
+            _f(f'mechanism.{b}.inertia_kg_m2', f'{b}: moment of inertia about its CoM [kg m^2]',
+               0.0),
+        ]
+        if i == 0:
+            continue
+        specs += [
+            ParamSpec(f'mechanism.{b}.parent', 'str', f'{b}: parent body'),
+            ParamSpec(f'mechanism.{b}.joint', 'str', f'{b}: joint to the parent',
+                      choices=JOINT_KINDS),
+            ParamSpec(f'mechanism.{b}.joint_name', 'str', f'{b}: name of the joint'),
+            _point(f'mechanism.{b}.joint_origin_m', f'{b}: joint location in the parent frame [m]'),
+            _f(f'mechanism.{b}.joint_angle_rad',
+               f'{b}: frame rotation relative to the parent at zero joint position [rad]'),
+            _f(f'mechanism.{b}.initial_position', f'{b}: joint position at t = 0 [rad or m]'),
+        ]
+        if values.get(f'mechanism.{b}.joint') == 'prismatic':
+            specs.append(_point(f'mechanism.{b}.joint_axis',
+                                f'{b}: unit slide axis in the parent frame'))
+    for s in _names(values, 'springs.names'):
+        specs += [
+            ParamSpec(f'springs.{s}.body_a', 'str', f'{s}: first attachment body'),
+            _point(f'springs.{s}.point_a_m', f'{s}: attachment in body_a frame [m]'),
+            ParamSpec(f'springs.{s}.body_b', 'str', f'{s}: second attachment body'),
+            _point(f'springs.{s}.point_b_m', f'{s}: attachment in body_b frame [m]'),
+            _f(f'springs.{s}.stiffness_n_per_m', f'{s}: extension stiffness [N/m]', 0.0),
+            _f(f'springs.{s}.natural_length_m', f'{s}: natural (coil-bound) length [m]', 0.0),
+            _f(f'springs.{s}.damping_n_s_per_m', f'{s}: damping [N s/m]', 0.0, exclusive=False),
+            _f(f'springs.{s}.compression_stop_stiffness_n_per_m',
+               f'{s}: stiffness once pushed below natural length (coils solid) [N/m]', 0.0),
+            _f(f'springs.{s}.compression_stop_damping_n_s_per_m',
+               f'{s}: damping of the coil-bound stop [N s/m]', 0.0, exclusive=False),
+        ]
+    for f in _names(values, 'contact.feet'):
+        specs += [
+            ParamSpec(f'contact.{f}.body', 'str', f'{f}: body carrying the contact point'),
+            _point(f'contact.{f}.point_m', f'{f}: contact point in the body frame [m]'),
+        ]
     return specs
 
 
@@ -315,6 +418,7 @@ class ActuatorParams:
     bulk_modulus_pa: float
     valve: ValveParams
     accumulator: AccumulatorParams | None
+    mount: 'ActuatorMount | None' = None
 
     @property
     def travel_limit_m(self) -> float:
@@ -345,11 +449,95 @@ class DaqParams:
 
 
 @dataclass(frozen=True)
+class ActuatorMount:
+    """Where a cylinder sits in the multibody model: a massless two-point force element."""
+
+    base_body: str
+    base_point_m: tuple[float, float]
+    rod_body: str
+    rod_point_m: tuple[float, float]
+    mid_stroke_length_m: float
+
+
+@dataclass(frozen=True)
+class BodyParams:
+    """One rigid body and the joint to its parent (None for the base body)."""
+
+    name: str
+    mass_kg: float
+    com_m: tuple[float, float]
+    inertia_kg_m2: float
+    parent: str | None = None
+    joint: str | None = None
+    joint_name: str | None = None
+    joint_origin_m: tuple[float, float] = (0.0, 0.0)
+    joint_angle_rad: float = 0.0
+    joint_axis: tuple[float, float] = (1.0, 0.0)
+    initial_position: float = 0.0
+
+
+@dataclass(frozen=True)
+class SpringParams:
+    """Extension coil spring between two body points (BBH2 leg spring, §4.1)."""
+
+    name: str
+    body_a: str
+    point_a_m: tuple[float, float]
+    body_b: str
+    point_b_m: tuple[float, float]
+    stiffness_n_per_m: float
+    natural_length_m: float
+    damping_n_s_per_m: float
+    compression_stop_stiffness_n_per_m: float
+    compression_stop_damping_n_s_per_m: float
+
+
+@dataclass(frozen=True)
+class FootParams:
+    name: str
+    body: str
+    point_m: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class GroundParams:
+    """Ground reaction spring-dampers of eqs 4-9 / 4-10 with a Coulomb limit."""
+
+    normal_stiffness_n_per_m: float
+    normal_damping_n_s_per_m: float
+    tangential_stiffness_n_per_m: float
+    tangential_damping_n_s_per_m: float
+    friction_coefficient: float
+
+
+@dataclass(frozen=True)
+class MechanismParams:
+    """The planar multibody robot: bodies in tree order, springs, feet, ground, encoders."""
+
+    bodies: tuple[BodyParams, ...]
+    springs: tuple[SpringParams, ...]
+    feet: tuple[FootParams, ...]
+    ground: GroundParams
+    encoder_joints: tuple[str, ...]
+    encoder_joint_channels: tuple[int, ...]
+
+    @property
+    def body_names(self) -> tuple[str, ...]:
+        return tuple(b.name for b in self.bodies)
+
+    @property
+    def total_mass_kg(self) -> float:
+        return sum(b.mass_kg for b in self.bodies)
+
+
+@dataclass(frozen=True)
 class RigParams:
     kind: str
-    load_mass_kg: float
+    load_mass_kg: float | None
     gravity_m_s2: float
-    initial_position_m: float
+    initial_position_m: float | None
+    initial_clearance_m: float | None = None
+    initial_pitch_rad: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -365,6 +553,7 @@ class RobotParams:
     sensors: SensorParams
     daq: DaqParams
     rig: RigParams
+    mechanism: MechanismParams | None = None
     source: str = field(default='', compare=False)
 
     @property
@@ -405,11 +594,13 @@ class RobotParams:
             raise ParamsError('cylinder.end_stop_margin_m', 'must be less than half the stroke')
         if v['hydraulics.return_pressure_pa'] >= v['hydraulics.supply_pressure_pa']:
             raise ParamsError('hydraulics.return_pressure_pa', 'must be below the supply pressure')
-        acc = AccumulatorParams(v['accumulator.precharge_pressure_pa'],
-                                v['accumulator.initial_gas_volume_m3'],
-                                v['accumulator.mean_working_pressure_pa'],
-                                v['accumulator.adiabatic_index'])
-        if acc.mean_working_pressure_pa < acc.precharge_pressure_pa:
+        acc = None
+        if 'accumulator.precharge_pressure_pa' in v:
+            acc = AccumulatorParams(v['accumulator.precharge_pressure_pa'],
+                                    v['accumulator.initial_gas_volume_m3'],
+                                    v['accumulator.mean_working_pressure_pa'],
+                                    v['accumulator.adiabatic_index'])
+        if acc is not None and acc.mean_working_pressure_pa < acc.precharge_pressure_pa:
             raise ParamsError('accumulator.mean_working_pressure_pa',
                               'must be at least the pre-charge pressure')
         valve = ValveParams(v['valve.flow_coefficient_m4_per_s_sqrt_n'],
@@ -418,8 +609,22 @@ class RobotParams:
                             v['valve.rated_current_a'], v['valve.pressure_regularisation_pa'],
                             v['motor_controller.gain_a_per_v'],
                             v['motor_controller.input_limit_v'])
+        robot_rig = v['robot.rig'] in ROBOT_RIGS
+        mechanism = _mechanism_from_values(v, names) if robot_rig else None
         actuators = []
         for n in names:
+            mount = None
+            if robot_rig:
+                mount = ActuatorMount(v[f'actuators.{n}.base_body'],
+                                      _pair(v, f'actuators.{n}.base_point_m'),
+                                      v[f'actuators.{n}.rod_body'],
+                                      _pair(v, f'actuators.{n}.rod_point_m'),
+                                      v[f'actuators.{n}.mid_stroke_length_m'])
+                for key in ('base_body', 'rod_body'):
+                    if v[f'actuators.{n}.{key}'] not in mechanism.body_names:
+                        raise ParamsError(f'actuators.{n}.{key}',
+                                          f'{v[f"actuators.{n}.{key}"]!r} is not in '
+                                          'mechanism.bodies')
             actuators.append(ActuatorParams(
                 name=n, piston_area_m2=v['cylinder.piston_area_m2'],
                 annulus_area_m2=v['cylinder.annulus_area_m2'], stroke_m=v['cylinder.stroke_m'],
@@ -431,10 +636,17 @@ class RobotParams:
                 hose_loss_coefficient=v['hose.loss_coefficient_m4_per_s_sqrt_n'],
                 trapped_oil_volume_m3=v[f'actuators.{n}.trapped_oil_volume_m3'],
                 bulk_modulus_pa=v['hydraulics.bulk_modulus_pa'], valve=valve,
-                accumulator=acc if v[f'actuators.{n}.has_accumulator'] else None))
+                accumulator=acc if v[f'actuators.{n}.has_accumulator'] else None,
+                mount=mount))
         travel = actuators[0].travel_limit_m
-        if abs(v['rig.initial_position_m']) > travel:
+        if not robot_rig and abs(v['rig.initial_position_m']) > travel:
             raise ParamsError('rig.initial_position_m', f'outside the +/-{travel} m travel')
+        if robot_rig:
+            rig = RigParams(v['robot.rig'], None, v['rig.gravity_m_s2'], None,
+                            v['rig.initial_clearance_m'], v['rig.initial_pitch_rad'])
+        else:
+            rig = RigParams(v['robot.rig'], v['rig.load_mass_kg'], v['rig.gravity_m_s2'],
+                            v['rig.initial_position_m'])
         return cls(
             name=v['robot.name'], control_period_s=v['timing.control_period_s'],
             integration_substeps=v['timing.integration_substeps'],
@@ -449,9 +661,90 @@ class RobotParams:
                           v['daq.converter_range_v'], v['daq.encoder_bits'],
                           v['daq.position_channels'], v['daq.pressure_channels'],
                           v['daq.valve_channels']),
-            rig=RigParams(v['robot.rig'], v['rig.load_mass_kg'], v['rig.gravity_m_s2'],
-                          v['rig.initial_position_m']),
-            source=source)
+            rig=rig, mechanism=mechanism, source=source)
+
+
+def _pair(v: Mapping[str, Any], key: str) -> tuple[float, float]:
+    value = v[key]
+    if len(value) != 2:
+        raise ParamsError(key, f'expected [x, y], got {list(value)}')
+    return (float(value[0]), float(value[1]))
+
+
+def _mechanism_from_values(v: Mapping[str, Any], actuator_names) -> MechanismParams:
+    names = v['mechanism.bodies']
+    if not names:
+        raise ParamsError('mechanism.bodies', 'must name at least the base body')
+    if len(set(names)) != len(names):
+        raise ParamsError('mechanism.bodies', f'duplicate names in {list(names)}')
+    bodies = []
+    joint_names = set()
+    for i, b in enumerate(names):
+        common = dict(name=b, mass_kg=v[f'mechanism.{b}.mass_kg'],
+                      com_m=_pair(v, f'mechanism.{b}.com_m'),
+                      inertia_kg_m2=v[f'mechanism.{b}.inertia_kg_m2'])
+        if i == 0:
+            bodies.append(BodyParams(**common))
+            continue
+        parent = v[f'mechanism.{b}.parent']
+        if parent not in names[:i]:
+            raise ParamsError(f'mechanism.{b}.parent',
+                              f'{parent!r} must be a body listed before {b!r}')
+        jn = v[f'mechanism.{b}.joint_name']
+        if jn in joint_names:
+            raise ParamsError(f'mechanism.{b}.joint_name', f'duplicate joint name {jn!r}')
+        joint_names.add(jn)
+        axis = (1.0, 0.0)
+        if v[f'mechanism.{b}.joint'] == 'prismatic':
+            axis = _pair(v, f'mechanism.{b}.joint_axis')
+            norm = math.hypot(*axis)
+            if abs(norm - 1.0) > 1e-6:
+                raise ParamsError(f'mechanism.{b}.joint_axis', f'must be a unit vector, got {axis}')
+        bodies.append(BodyParams(
+            **common, parent=parent, joint=v[f'mechanism.{b}.joint'], joint_name=jn,
+            joint_origin_m=_pair(v, f'mechanism.{b}.joint_origin_m'),
+            joint_angle_rad=v[f'mechanism.{b}.joint_angle_rad'], joint_axis=axis,
+            initial_position=v[f'mechanism.{b}.initial_position']))
+    springs = []
+    for s in v['springs.names']:
+        for key in ('body_a', 'body_b'):
+            if v[f'springs.{s}.{key}'] not in names:
+                raise ParamsError(f'springs.{s}.{key}', f'{v[f"springs.{s}.{key}"]!r} is not in '
+                                  'mechanism.bodies')
+        springs.append(SpringParams(
+            s, v[f'springs.{s}.body_a'], _pair(v, f'springs.{s}.point_a_m'),
+            v[f'springs.{s}.body_b'], _pair(v, f'springs.{s}.point_b_m'),
+            v[f'springs.{s}.stiffness_n_per_m'], v[f'springs.{s}.natural_length_m'],
+            v[f'springs.{s}.damping_n_s_per_m'],
+            v[f'springs.{s}.compression_stop_stiffness_n_per_m'],
+            v[f'springs.{s}.compression_stop_damping_n_s_per_m']))
+    feet = []
+    for f in v['contact.feet']:
+        if v[f'contact.{f}.body'] not in names:
+            raise ParamsError(f'contact.{f}.body', f'{v[f"contact.{f}.body"]!r} is not in '
+                              'mechanism.bodies')
+        feet.append(FootParams(f, v[f'contact.{f}.body'], _pair(v, f'contact.{f}.point_m')))
+    if not feet:
+        raise ParamsError('contact.feet', 'needs at least one foot')
+    if springs and len(springs) != len(feet):
+        raise ParamsError('springs.names', f'needs one spring per foot ({len(feet)})')
+    enc = v['sensors.encoder_joints']
+    for j in enc:
+        if j not in joint_names:
+            raise ParamsError('sensors.encoder_joints', f'{j!r} is not a joint name')
+    ch = v['daq.encoder_joint_channels']
+    if len(ch) != len(enc):
+        raise ParamsError('daq.encoder_joint_channels',
+                          f'needs one channel per encoder joint ({len(enc)}), got {list(ch)}')
+    for c in ch:
+        if c >= v['daq.encoder_channels']:
+            raise ParamsError('daq.encoder_joint_channels', f'channel {c} >= daq.encoder_channels')
+    ground = GroundParams(v['ground.normal_stiffness_n_per_m'], v['ground.normal_damping_n_s_per_m'],
+                          v['ground.tangential_stiffness_n_per_m'],
+                          v['ground.tangential_damping_n_s_per_m'],
+                          v['ground.friction_coefficient'])
+    return MechanismParams(tuple(bodies), tuple(springs), tuple(feet), ground, tuple(enc),
+                           tuple(ch))
 
 
 def robot_keys(values: Mapping[str, Any]) -> set[str]:
@@ -475,7 +768,8 @@ def load_robot(path: str | pathlib.Path, node_name: str = WILDCARD) -> RobotPara
 
 
 _ROBOT_SECTIONS = ('robot', 'timing', 'hydraulics', 'cylinder', 'valve', 'motor_controller',
-                   'hose', 'accumulator', 'actuators', 'sensors', 'daq', 'rig')
+                   'hose', 'accumulator', 'actuators', 'sensors', 'daq', 'rig', 'mechanism',
+                   'springs', 'contact', 'ground')
 
 
 def is_robot_key(key: str) -> bool:

@@ -12,6 +12,7 @@ motor-controller input voltage) is held, as the DAC holds it.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 
@@ -167,6 +168,18 @@ class PlantSnapshot:
     friction_force_n: np.ndarray
     hydraulic_force_n: np.ndarray
     valve_drive_a: np.ndarray
+    # multibody rigs only (None on bench_leg)
+    body_pose: Optional[np.ndarray] = None            # (3,) [x_m, y_m, pitch_rad]
+    body_velocity: Optional[np.ndarray] = None        # (3,) [m/s, m/s, rad/s]
+    joint_names: Optional[tuple] = None               # names of joint_position entries
+    joint_position: Optional[np.ndarray] = None       # (n_joints,) [rad or m]
+    joint_velocity: Optional[np.ndarray] = None       # (n_joints,) [rad/s or m/s]
+    spring_extension_m: Optional[np.ndarray] = None   # (n_legs,) l_s = l_GF' - l_GF
+    heel_angle_rad: Optional[np.ndarray] = None       # (n_legs,) encoder joints (§4.1)
+    contact_force_n: Optional[np.ndarray] = None      # (n_feet, 2) [tangential, normal]
+    foot_position_m: Optional[np.ndarray] = None      # (n_feet, 2) [x, y]
+    in_contact: Optional[np.ndarray] = None           # (n_feet,) bool
+    energy_j: Optional[dict] = None                   # conservative energy terms [J]
 
 
 class BenchLegPlant:
@@ -231,3 +244,11 @@ class BenchLegPlant:
         """P_c of each actuator [Pa], shape (n_actuators,)."""
         _outputs(self.state, self.params, self._out)
         return self._out[:, O_PC].copy()
+
+
+def make_plant(robot: RobotParams):
+    """The plant for ``robot.rig.kind``: :class:`BenchLegPlant` or a multibody robot plant."""
+    if robot.rig.kind == 'bench_leg':
+        return BenchLegPlant(robot)
+    from .robots import RobotPlant
+    return RobotPlant(robot)

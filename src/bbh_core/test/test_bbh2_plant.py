@@ -1,0 +1,230 @@
+"""BBH2 full-robot plant against physics and the thesis experiments (§4.3, §5.2.3, Paper 3).
+
+Numbers measured with these tests are quoted in the docstrings; the
+assertions encode the thesis behaviour or a physical law, not the numbers.
+"""
+import copy
+import math
+
+import numpy as np
+import pytest
+
+from bbh_core import robot_runs as rr
+from bbh_core.params import RobotParams
+from bbh_core.plant import PlantDivergedError, make_plant
+
+KP, KI = 320.0, 120.0          # Table 5.2
+
+
+def _robot(values, **changes):
+    v = dict(values)
+    v.update({k: x for k, x in changes.items()})
+    return RobotParams.from_values(v)
+
+
+def test_energy_is_conserved_without_dissipation(bbh2_values):
+    """Dropped onto the ground, valves closed, every damper and friction off: drift < 0.5%.
+
+    Measured at 100 us steps: 3.0 mJ worst drift against 2.2 J of peak kinetic energy over 5 s
+    (0.14%); at the configured 200 us, 15 mJ (0.7%), converging at second order.
+    """
+    values = dict(bbh2_values)
+    for s in ('left_spring', 'right_spring'):
+        values[f'springs.{s}.damping_n_s_per_m'] = 0.0
+        values[f'springs.{s}.compression_stop_damping_n_s_per_m'] = 0.0
+    values.update({'ground.normal_damping_n_s_per_m': 0.0,
+                   'ground.tangential_damping_n_s_per_m': 0.0,
+                   'cylinder.coulomb_friction_n': 0.0, 'cylinder.end_stop_damping_n_s_per_m': 0.0,
+                   'timing.integration_substeps': 10})
+    plant = make_plant(RobotParams.from_values(values))
+    e0 = plant.snapshot().energy_j
+    totals, kinetic, spring, oil, ground = [], [], [], [], []
+    for _ in range(5000):
+        plant.step_period(np.zeros(3))            # valve at null: no valve flow
+        e = plant.snapshot().energy_j
+        totals.append(e['total'])
+        kinetic.append(e['kinetic'])
+        spring.append(e['leg_spring'])
+        oil.append(e['oil'] - e0['oil'])
+        ground.append(e['ground'])
+    exchanged = max(kinetic)
+    assert exchanged > 1.0                         # it really fell and bounced
+    assert max(spring) > 0.5 and max(ground) > 0.01 and max(np.abs(oil)) > 1e-3
+    drift = np.abs(np.array(totals) - e0['total']).max()
+    assert drift < 0.005 * exchanged
+
+
+def _hand_calculation(bbh2, eps_m, hip_angle_rad):
+    """Standing on frictionless ground at leg extension eps: (spring extension, P_c of the leg).
+
+    Statics of one leg with plain trigonometry (no multibody code): toe force N = m g / 2
+    (the vertical rig carries no weight); the foot's moment balance about the ankle E
+    fixes the foot rotation alpha and so the spring extension; the moment balance of
+    shank + foot about the knee B gives the actuator force, and eq 4-5 the pressure.
+    """
+    from scipy.optimize import brentq
+    mech = bbh2.mechanism
+    g = bbh2.rig.gravity_m_s2
+    m_shank, m_foot = mech.bodies[2].mass_kg, mech.bodies[3].mass_kg
+    l_ab, l_be, l_bg, l_ef, l_bc, l_ad = 0.240, 0.150, 0.075, 0.075, 0.030, 0.030  # §4.1
+    toe, foot_com, shank_com = mech.feet[0].point_m[0], mech.bodies[3].com_m[0], \
+        mech.bodies[2].com_m[0]
+    k, l0 = mech.springs[0].stiffness_n_per_m, mech.springs[0].natural_length_m
+    diag = math.hypot(l_ad, l_ab)
+    theta = math.atan(l_ad / l_ab) + math.acos(
+        (l_ad ** 2 + diag ** 2 - (l_ab + eps_m) ** 2) / (2 * l_ad * diag))       # eq 4-1
+
+    def unit(a):
+        return np.array([math.cos(a), math.sin(a)])
+
+    def cross(r, f):
+        return r[0] * f[1] - r[1] * f[0]
+    phi_t = -math.pi / 4 + hip_angle_rad            # thigh direction (45 deg hip, §4.1)
+    a_pt = np.zeros(2)
+    b = a_pt + l_ab * unit(phi_t)
+    phi_s = phi_t + math.pi + theta                 # shank direction: angle ABE = theta (eq 4-1)
+    e = b + l_be * unit(phi_s)
+    gpt = b - l_bg * unit(phi_t)
+    c = b + l_bc * unit(phi_s)
+    d = a_pt + l_ad * unit(phi_t - math.pi / 2)
+    n_toe = bbh2.mechanism.total_mass_kg * g / 2.0
+    up = np.array([0.0, 1.0])
+
+    def foot(alpha):
+        phi_f = phi_s + math.pi / 2 + alpha         # foot parallel to thigh at eps = 0, alpha = 0
+        t = e + toe * unit(phi_f)
+        f = e - l_ef * unit(phi_f)
+        cf = e + foot_com * unit(phi_f)
+        length = np.linalg.norm(gpt - f)
+        tension = k * (length - l0) * (gpt - f) / length
+        return t, f, cf, tension
+
+    def moment_about_ankle(alpha):
+        t, f, cf, tension = foot(alpha)
+        return cross(t - e, n_toe * up) + cross(cf - e, -m_foot * g * up) + cross(f - e, tension)
+    alpha = brentq(moment_about_ankle, -0.3, 0.8)
+    t, f, cf, tension = foot(alpha)
+    cs = b + shank_com * unit(phi_s)
+    u_dc = (c - d) / np.linalg.norm(c - d)
+    rest = (cross(t - b, n_toe * up) + cross(cf - b, -m_foot * g * up)
+            + cross(cs - b, -m_shank * g * up) + cross(f - b, tension))
+    force = -rest / cross(c - b, u_dc)
+    act = bbh2.actuators[0]
+    pressure = (force + bbh2.supply_pressure_pa * act.annulus_area_m2) / act.piston_area_m2  # eq 4-5
+    return np.linalg.norm(gpt - f) - l0, pressure
+
+
+def test_static_equilibrium_matches_hand_calculation(bbh2, bbh2_standing):
+    """Measured: spring 12.83 mm, P_c 111.6 bar; hand calculation agrees to < 0.1%."""
+    snap = bbh2_standing.snapshot()
+    assert np.all(np.abs(snap.body_velocity) < 1e-3)            # at rest
+    assert snap.contact_force_n[:, 1] == pytest.approx(
+        [bbh2.mechanism.total_mass_kg * 9.81 / 2] * 2, rel=1e-3)
+    hip = snap.joint_position[list(snap.joint_names).index('hip')]
+    spring, pressure = _hand_calculation(bbh2, snap.piston_position_m[0], hip)
+    assert snap.spring_extension_m[0] == pytest.approx(spring, rel=0.02)
+    assert snap.piston_pressure_pa[0] == pytest.approx(pressure, rel=0.02)
+    assert snap.piston_pressure_pa[0] == pytest.approx(snap.piston_pressure_pa[1])
+
+
+def test_vertical_resonance_is_near_3_hz(bbh2, bbh2_standing):
+    """§4.3.2: resonance about 3 Hz.  Measured: 3.02 Hz (small kick under PI hold)."""
+    plant = copy.deepcopy(bbh2_standing)
+    plant.y[plant.n] -= 0.02                        # 20 mm/s downward kick of the body
+    trace = rr.run_position_control(bbh2, [rr.constant(0.0)] * 3, 3.0, KP, KI, plant=plant)
+    f = rr.crossing_frequency_hz(trace.body_height_m, bbh2.control_period_s)
+    print(f'vertical resonance {f:.3f} Hz')
+    assert 2.7 < f < 3.3
+    assert np.all(trace.normal_force_n > 0.0)     # small oscillation: feet stay down
+
+
+def _lift_off_per_cycle(bbh2, standing, frequency_hz, cycles):
+    plant = copy.deepcopy(standing)
+    trace = rr.run_position_control(bbh2, rr.leg_sine_demands(bbh2, 0.002, frequency_hz, 0.0),
+                                    cycles / frequency_hz, KP, KI, plant=plant)
+    airborne = (trace.normal_force_n <= 0.0).any(axis=1)
+    per = int(round(1000 / frequency_hz))
+    return np.array([airborne[i * per:(i + 1) * per].sum() for i in range(cycles)]), trace
+
+
+def test_sinusoid_excitation_lifts_off_at_resonance_only(bbh2, bbh2_standing):
+    """§4.3.2, Figs 4.13-4.15: 2 mm sinusoid on the average leg position.
+
+    Measured: 1 Hz never lifts off; 2 Hz shows the 1 Hz beat of the 2 Hz drive with the
+    3 Hz natural mode (spring minimum 5.0 mm against 9.8 mm at 1 Hz) but no lift-off;
+    3 Hz lifts off in 11 of 12 cycles.
+    """
+    off1, tr1 = _lift_off_per_cycle(bbh2, bbh2_standing, 1.0, 3)
+    assert off1.sum() == 0 and tr1.spring_extension_m.min() > 0.0
+    off3, _ = _lift_off_per_cycle(bbh2, bbh2_standing, 3.0, 9)
+    assert np.count_nonzero(off3[1:]) >= 7              # hops nearly every cycle once built up
+    off2, tr2 = _lift_off_per_cycle(bbh2, bbh2_standing, 2.0, 6)
+    s = tr2.spring_extension_m[:, 0]
+    mins = np.array([s[i:i + 250].min() for i in range(0, len(s), 250)])
+    assert mins.min() < 0.6 * tr1.spring_extension_m.min()     # larger swing than at 1 Hz
+    assert mins.max() > 1.8 * mins.min()                        # beat: envelope modulated
+    assert off2.sum() < off3.sum()
+
+
+def test_dither_reduces_the_valve_hysteresis_tracking_error(bbh2, bbh2_standing):
+    """§4.3.1, Figs 4.9/4.10: 2 mm square-wave tracking, standing, PI gains of §3.3.1.
+
+    Without dither the 0.2 A backlash (Fig 3.16) and the integral action give the
+    stick-and-jump hunting of Fig 4.9.  Measured mean |error| in the settled part of each
+    half period: 0.28 mm without dither, 0.29 mm with 10% dither, 0.024 mm with 15%.
+    The thesis' 10% (0.1 A) equals the backlash half-width; sampled at 1 kHz the 120 Hz
+    sine reaches only 93% of its amplitude, so in this model it cannot drag the backlash
+    output across the dead band - a slightly larger dither does.
+    """
+    demands = [rr.square(0.0, 0.002, 0.5, 0.5)] * 2 + [rr.constant(0.0)]
+    errors = {}
+    for dither in (0.0, 0.10, 0.15):
+        plant = copy.deepcopy(bbh2_standing)
+        tr = rr.run_position_control(bbh2, demands, 6.5, 200.0, 200.0, dither_fraction=dither,
+                                     plant=plant)
+        t = tr.time_s - tr.time_s[0]
+        e = tr.demand_m[:, 0] - tr.piston_position_m[:, 0]
+        phase = ((t - 0.5) % 1.0) / 1.0                   # position in each half period
+        steady = (t > 2.5) & (phase > 0.4)
+        errors[dither] = np.abs(e[steady]).mean()
+    print('steady tracking error [mm]:', {k: round(1e3 * v, 3) for k, v in errors.items()})
+    assert errors[0.0] > 0.5 * 0.1 / 200.0           # stick-and-jump inside the u_w/2 / K_p band
+    assert errors[0.15] < 0.3 * errors[0.0]
+
+
+def test_halving_the_step_changes_a_hopping_trajectory_less_than_half_a_percent(bbh2_values):
+    """2 s of open-loop 3 Hz valve drive on the legs (hip valve closed): the feet leave the ground.
+
+    Measured: 0.03% (4 vs 8 sub-steps).  Closed-loop runs are not used here because the
+    backlash and stick-slip make them sensitive to round-off (see the report).
+    """
+    def run(substeps):
+        robot = _robot(bbh2_values, **{'timing.integration_substeps': substeps})
+        plant = make_plant(robot)
+        out, air = [], 0
+        for k in range(2000):
+            u = 2.0 * math.sin(2 * math.pi * 3.0 * k * robot.control_period_s)
+            plant.step_period(np.array([u, u, 0.0]))
+            snap = plant.snapshot()
+            out.append([snap.body_pose[1], *snap.piston_position_m[:2]])
+            air += bool((snap.contact_force_n[:, 1] <= 0.0).all())
+        return np.array(out), air
+    n = bbh2_values['timing.integration_substeps']
+    coarse, air = run(n)
+    fine, _ = run(2 * n)
+    assert air > 100                                      # it hops
+    rel = np.sqrt(np.mean((coarse - fine) ** 2, axis=0)) / np.std(fine, axis=0)
+    print(f'relative RMS change on halving the step: {rel}')
+    assert np.all(rel < 0.005)
+
+
+def test_blow_up_raises_clear_error_and_keeps_state(bbh2):
+    plant = make_plant(bbh2)
+    plant.step_period(np.zeros(3))
+    plant.y[plant.n] = 500.0                             # runaway body speed
+    before = plant.y.copy()
+    with pytest.raises(PlantDivergedError, match='period 1'):
+        plant.step_period(np.zeros(3))
+    np.testing.assert_array_equal(plant.y, before)
+    with pytest.raises(ValueError, match='left_leg, right_leg, hip'):
+        plant.step_period(np.zeros(2))
