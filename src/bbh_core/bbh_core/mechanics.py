@@ -50,7 +50,8 @@ def tree_kinematics(parent, jtype, origin, angle0, axis, dof, q_lock, q, qd,
     """Poses, velocities, bias accelerations and Jacobians of every body frame.
 
     Inputs: tree arrays of shape (n_b,) / (n_b, 2); ``q``, ``qd`` free
-    coordinates (n,).  Outputs (written in place): ``phi`` (n_b,) [rad],
+    coordinates (n,).  Outputs (written in place): ``phi`` (n_b, 3)
+    [angle rad, cos, sin] (the trigonometry is done once per body),
     ``org`` (n_b, 2) [m], ``omega`` (n_b,) [rad/s], ``vorg`` (n_b, 2) [m/s],
     ``aorg`` (n_b, 2) velocity-product acceleration [m/s²], ``jo`` (n_b, 2, n),
     ``jw`` (n_b, n).  Bodies must be in topological order (parent < child).
@@ -64,18 +65,19 @@ def tree_kinematics(parent, jtype, origin, angle0, axis, dof, q_lock, q, qd,
         qdi = qd[k] if k >= 0 else 0.0
         if p < 0:
             pphi, pox, poy, pom, pvx, pvy, pax, pay = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+            cs, sn = 1.0, 0.0
             for c in range(n):
                 jo[i, 0, c] = 0.0
                 jo[i, 1, c] = 0.0
                 jw[i, c] = 0.0
         else:
-            pphi, pox, poy, pom = phi[p], org[p, 0], org[p, 1], omega[p]
+            pphi, pox, poy, pom = phi[p, 0], org[p, 0], org[p, 1], omega[p]
+            cs, sn = phi[p, 1], phi[p, 2]
             pvx, pvy, pax, pay = vorg[p, 0], vorg[p, 1], aorg[p, 0], aorg[p, 1]
             for c in range(n):
                 jo[i, 0, c] = jo[p, 0, c]
                 jo[i, 1, c] = jo[p, 1, c]
                 jw[i, c] = jw[p, c]
-        cs, sn = math.cos(pphi), math.sin(pphi)
         lx, ly = origin[i, 0], origin[i, 1]
         if jtype[i] == PRISMATIC:
             lx += axis[i, 0] * qi
@@ -103,13 +105,19 @@ def tree_kinematics(parent, jtype, origin, angle0, axis, dof, q_lock, q, qd,
             if k >= 0:
                 jo[i, 0, k] += ux
                 jo[i, 1, k] += uy
-            phi[i] = pphi + angle0[i]
+            phi[i, 0] = pphi + angle0[i]
             omega[i] = pom
         else:
-            phi[i] = pphi + angle0[i] + qi
+            phi[i, 0] = pphi + angle0[i] + qi
             omega[i] = pom + qdi
             if k >= 0:
                 jw[i, k] += 1.0
+        if jtype[i] == PRISMATIC and angle0[i] == 0.0:
+            phi[i, 1] = cs
+            phi[i, 2] = sn
+        else:
+            phi[i, 1] = math.cos(phi[i, 0])
+            phi[i, 2] = math.sin(phi[i, 0])
         vorg[i, 0] = vx
         vorg[i, 1] = vy
         aorg[i, 0] = ax
@@ -120,7 +128,7 @@ def tree_kinematics(parent, jtype, origin, angle0, axis, dof, q_lock, q, qd,
 def point_kinematics(b, rx_local, ry_local, phi, org, omega, vorg, aorg, jo, jw, pos, vel,
                      acc_bias, jac) -> None:
     """World position, velocity, bias acceleration and Jacobian (2, n) of a body-fixed point."""
-    cs, sn = math.cos(phi[b]), math.sin(phi[b])
+    cs, sn = phi[b, 1], phi[b, 2]
     rx = cs * rx_local - sn * ry_local
     ry = sn * rx_local + cs * ry_local
     w = omega[b]
@@ -228,7 +236,7 @@ class Tree:
         for i, p in enumerate(self.parent):
             if p >= i:
                 raise ValueError(f'body {self.names[i]!r}: parent must come before the child')
-        self.phi = np.zeros(nb)
+        self.phi = np.zeros((nb, 3))
         self.org = np.zeros((nb, 2))
         self.omega = np.zeros(nb)
         self.vorg = np.zeros((nb, 2))

@@ -109,7 +109,7 @@ def dominant_frequency_hz(signal: np.ndarray, dt_s: float) -> float:
 
 def settle_standing(robot: RobotParams, duration_s: float = 3.0, kp_per_m: float = 320.0,
                     ki_per_s_m: float = 120.0, spring_damping_n_s_per_m: float = 300.0,
-                    ground_damping_n_s_per_m: float = 500.0):
+                    ground_damping_n_s_per_m: float = 100.0):
     """A plant standing at rest: drop from the configured start, PI hold at mid-stroke.
 
     The leg springs and the ground get extra damping while settling (the

@@ -268,7 +268,7 @@ def integrate_period(ystate, backlash_a, drive_volts, n_substeps, dt_s, n, paren
         current = prm[A_KMC] * drive_volts[a]                               # §3.2.1.2
         backlash_a[a] = hy.backlash(backlash_a[a], current, prm[A_UW])     # Fig 3.16
         spool_drive[a] = backlash_a[a] / prm[A_IRATED]
-    phi = np.zeros(nb)
+    phi = np.zeros((nb, 3))
     org = np.zeros((nb, 2))
     omega = np.zeros(nb)
     vorg = np.zeros((nb, 2))
@@ -334,7 +334,7 @@ def evaluate_outputs(ystate, n, parent, jtype, origin, angle0, axis, dof, q_lock
     in the order of :data:`ENERGY_TERMS` (conservative parts only).
     """
     nb = parent.shape[0]
-    phi = np.zeros(nb)
+    phi = np.zeros((nb, 3))
     org = np.zeros((nb, 2))
     omega = np.zeros(nb)
     vorg = np.zeros((nb, 2))
@@ -531,6 +531,16 @@ def ground_vector(robot: RobotParams) -> np.ndarray:
     return out
 
 
+_SNAPSHOT_CLASS = []
+
+
+def _snapshot_class():
+    if not _SNAPSHOT_CLASS:                 # plant.py imports this module lazily
+        from .plant import PlantSnapshot
+        _SNAPSHOT_CLASS.append(PlantSnapshot)
+    return _SNAPSHOT_CLASS[0]
+
+
 class RobotPlant:
     """Full BBH1 / BBH2 robot on a ``fixed_body``, ``vertical``, ``planar`` or ``pinned_foot`` rig.
 
@@ -562,6 +572,8 @@ class RobotPlant:
         free = RIG_FREE_BASE[robot.rig.kind]
         self._base_dof = [sum(free[:i]) if free[i] else -1 for i in range(3)]
         self._joint_slice = slice(sum(free), self.n)
+        self._base_free = np.array(free, dtype=bool)
+        self._base_idx = np.array([max(k, 0) for k in self._base_dof], dtype=np.int64)
         self.joint_names = self.tree.joint_names[sum(free):]
         self._encoder_idx = [self.joint_names.index(j) for j in mech.encoder_joints]
         self._act_out = np.zeros((self.na, N_ACT_OUT))
@@ -676,7 +688,6 @@ class RobotPlant:
         :raises PlantDivergedError: on NaN, a non-positive-definite mass matrix
             or runaway speeds/pressures (state restored to before the step).
         """
-        from .plant import PlantDivergedError
         volts = np.asarray(drive_volts, dtype=float)
         if volts.shape != (self.na,):
             raise ValueError(f'drive_volts has shape {volts.shape}, expected ({self.na},) for '
@@ -688,6 +699,7 @@ class RobotPlant:
         ok = integrate_period(self.y, self.backlash_a, volts, self.n_substeps, self.dt_s,
                               *self._args()[:15], self.anchors, self.contact_flags)
         if not ok:
+            from .plant import PlantDivergedError
             bad = self.y.copy()
             self.y[:], self.backlash_a[:], self.anchors[:], self.contact_flags[:] = saved
             raise PlantDivergedError(
@@ -712,20 +724,20 @@ class RobotPlant:
 
     def snapshot(self):
         """Ground truth at the current time (copies); see :class:`bbh_core.plant.PlantSnapshot`."""
-        from .plant import PlantSnapshot
         self._evaluate()
         o = self._act_out
         n = self.n
         q, qd = self.y[:n], self.y[n:2 * n]
         js = self._joint_slice
-        vel = np.array([qd[k] if k >= 0 else 0.0 for k in self._base_dof])
-        energy = {k: float(v) for k, v in zip(ENERGY_TERMS, self._energy)}
+        vel = np.where(self._base_free, qd[self._base_idx], 0.0)
+        energy = dict(zip(ENERGY_TERMS, self._energy.tolist()))
         energy['total'] = float(self._energy.sum())
-        return PlantSnapshot(
+        return _snapshot_class()(
             self.time_s, o[:, O_Y].copy(), o[:, O_V].copy(), o[:, O_X].copy(),
             o[:, O_PV].copy(), o[:, O_PC].copy(), o[:, O_QV].copy(), o[:, O_FF].copy(),
             o[:, O_FH].copy(), self.backlash_a.copy(),
-            body_pose=self.base_pose_of(q), body_velocity=vel, joint_names=self.joint_names,
+            body_pose=np.where(self._base_free, q[self._base_idx], self.tree.q_lock[:3]),
+            body_velocity=vel, joint_names=self.joint_names,
             joint_position=q[js].copy(), joint_velocity=qd[js].copy(),
             spring_extension_m=self._spring_out[:, 0].copy() if len(self._spring_out) else None,
             heel_angle_rad=q[js][self._encoder_idx].copy() if self._encoder_idx else None,
