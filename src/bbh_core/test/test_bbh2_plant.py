@@ -228,3 +228,32 @@ def test_blow_up_raises_clear_error_and_keeps_state(bbh2):
     np.testing.assert_array_equal(plant.y, before)
     with pytest.raises(ValueError, match='left_leg, right_leg, hip'):
         plant.step_period(np.zeros(2))
+
+
+def test_oil_compressibility_keeps_an_oscillation_going(bbh2_values):
+    """§5.2.3 / Paper 3 §17: PI hold (Table 5.2) after a 2 mm drop, nominal oil vs near-rigid oil.
+
+    Measured (body peak-to-peak per second, 9-12 s): nominal oil 10.5, 11.3, 8.0, 5.3 mm with
+    the piston hunting 0.70 mm; 30x bulk modulus 2.9, 2.0, 1.4, 1.0 mm, decaying by 30%
+    per second, piston still.  In this model the sustained motion comes from the
+    backlash/PI hunting of the piston, which only exists when load changes can push the
+    piston back through the compliant oil; it stays a few mm and does not grow into the
+    momentary lift-off of Fig 5.17 (the 0.1 A backlash half-width hides the ~0.2 mm
+    touch-down retraction from a K_p = 320 loop: 0.06 < 0.1).
+    """
+    result = {}
+    for scale, substeps in ((1.0, 4), (30.0, 12)):
+        robot = _robot(bbh2_values, **{'hydraulics.bulk_modulus_pa': 1.4e9 * scale,
+                                       'timing.integration_substeps': substeps,
+                                       'rig.initial_clearance_m': 0.002})
+        tr = rr.run_position_control(robot, [rr.constant(0.0)] * 3, 12.0, KP, KI)
+        body = [np.ptp(tr.body_height_m[s * 1000:(s + 1) * 1000]) for s in range(12)]
+        piston = [np.ptp(tr.piston_position_m[s * 1000:(s + 1) * 1000, 0]) for s in range(12)]
+        result[scale] = np.array(body), np.array(piston)
+    body, piston = result[1.0]
+    rigid_body, rigid_piston = result[30.0]
+    print('body ptp per s [mm]: nominal', np.round(1e3 * body, 2), 'rigid', np.round(1e3 * rigid_body, 2))
+    assert np.all(piston[8:] > 0.3e-3) and np.all(body[8:] > 2.0e-3)   # kept going
+    assert np.all(np.diff(rigid_body) < 0.0)                           # dies away
+    assert rigid_body[-1] < 0.03 * rigid_body[0] and np.all(rigid_piston[8:] < 0.01e-3)
+    assert body[8:].mean() > 4.0 * rigid_body[8:].mean()
