@@ -267,7 +267,7 @@ def robot_specs(values: Mapping[str, Any]) -> list[ParamSpec]:
         ]
     if rig in ROBOT_RIGS:
         specs += mechanism_specs(values)
-    else:
+    elif rig == 'bench_leg':
         specs += [
             _f('rig.load_mass_kg', 'moving mass on the leg actuator [kg]', 0.0),
             _f('rig.initial_position_m', 'initial piston position, 0 = mid-stroke [m]'),
@@ -745,6 +745,25 @@ def _mechanism_from_values(v: Mapping[str, Any], actuator_names) -> MechanismPar
                           v['ground.friction_coefficient'])
     return MechanismParams(tuple(bodies), tuple(springs), tuple(feet), ground, tuple(enc),
                            tuple(ch))
+
+
+def resolve_robot_specs(declare) -> dict[str, Any]:
+    """Declare the robot schema to a fixpoint and return the values.
+
+    The schema depends on values (``robot.rig`` selects the rig keys,
+    ``actuators.names`` / ``mechanism.bodies`` / ``springs.names`` /
+    ``contact.feet`` name per-item keys, ``mechanism.<b>.joint`` adds an axis
+    for prismatic joints), so a ROS node declares in rounds:
+    ``declare(specs) -> {name: value}`` is called with the specs not yet
+    declared until no new ones appear (at most a handful of rounds).
+    """
+    values: dict[str, Any] = {}
+    for _ in range(10):
+        new = [s for s in robot_specs(values) if s.name not in values]
+        if not new:
+            return values
+        values.update(declare(new))
+    raise ParamsError('robot', 'schema did not settle after 10 declaration rounds')
 
 
 def robot_keys(values: Mapping[str, Any]) -> set[str]:

@@ -184,3 +184,19 @@ def test_every_robot_value_names_its_source(bbh2_path, name):
         if not re.search(r'Table|eq |§|Paper|Fig|estimate|standard', comment):
             missing.append(line.strip())
     assert not missing, f'values without a thesis source or estimate note: {missing}'
+
+
+@pytest.mark.parametrize('fixture', ['bbh2_values', 'bbh1_robot_values', 'bbh1_values'])
+def test_schema_resolves_in_declaration_rounds_like_a_ros_node(fixture, request):
+    """A node only sees values it declared: the schema must close in rounds."""
+    from bbh_core.params import resolve_robot_specs
+    values = request.getfixturevalue(fixture)
+    rounds = []
+
+    def declare(specs):
+        rounds.append(len(specs))
+        return {s.name: values[s.name] if s.name in values else s.default for s in specs}
+    resolved = resolve_robot_specs(declare)
+    assert set(values) <= set(resolved)
+    RobotParams.from_values(resolved)
+    assert len(rounds) <= 5
