@@ -30,3 +30,5 @@ bbh_controller:
       kp_per_m: 320.0                           # Table 5.2: K_p
       ki_per_s_m: 120.0                         # Table 5.2: K_i
       offset_m: 0.0                             # Paper 3 §15: leg actuators initially controlled to mid-stroke
+      engage_s: 0.0                             # estimate: engage at once; the BBH2 scenarios stand 2 s on the hold first (config/scenarios)
+      bias_window_s: 0.0                        # estimate: F_0 from the engaging period; the scenarios average 0.5 s of standing

@@ -24,6 +24,7 @@ from sensor_msgs.msg import JointState
 
 from bbh_core.control.base import ControlInputBuilder, control_input_from_estimate
 from bbh_core.control.registry import ControllerSwitcher
+from bbh_core.experiments import parse_schedule
 from bbh_core.params import ParamSpec, ParamsError, validate
 from bbh_msgs.msg import HopperState, HwState, ValveCommand
 from bbh_msgs.srv import SwitchController
@@ -37,6 +38,10 @@ NODE_SPECS = [
     ParamSpec('switchable_controllers', 'str[]',
               'further controllers declared at start-up that the switch service may select',
               default=[]),
+    ParamSpec('switch_schedule', 'str[]',
+              'switches on sim time, "<seconds>=<controller>" each, e.g. ["2.0=self_excited"]: '
+              'at the first period with k dt >= seconds (deterministic in lock-step); the '
+              'controllers named are added to the switchable set', default=[]),
     ParamSpec('input', 'str', 'state to answer: hw_state (bbh_hw) or hopper_state (estimator)',
               default='hw_state', choices=('hw_state', 'hopper_state')),
     ParamSpec('velocity_cutoff_hz', 'float',
@@ -53,7 +58,11 @@ class ControllerNode(Node):
         self.robot, robot_keys = ns.declare_robot(self)
         values = validate(ns.declare_schema(self, NODE_SPECS), NODE_SPECS)
         initial = values['controller']
-        switchable = list(values['switchable_controllers'])
+        try:
+            self.schedule = parse_schedule(values['switch_schedule'])
+        except ValueError as exc:
+            raise ParamsError('switch_schedule', str(exc)) from None
+        switchable = list(values['switchable_controllers']) + [n for _, n in self.schedule]
         specs = ControllerSwitcher.schema(switchable, initial)
         ctrl_values = validate(ns.declare_schema(self, specs), specs)
         ns.reject_unknown_overrides(self, robot_keys | {s.name for s in NODE_SPECS + specs})
@@ -104,6 +113,10 @@ class ControllerNode(Node):
     def _answer(self, stamp, period_index: int, state, error=None) -> None:
         """Publish exactly one command for this period: the drive, or null on any error."""
         drive = self.null_drive
+        while self.schedule and period_index * self.dt_s >= self.schedule[0][0] - 1e-12:
+            _, name = self.schedule.pop(0)
+            self.switcher.request_switch(name)
+            self.get_logger().info(f'period {period_index}: scheduled switch to {name}')
         if error is None:
             try:
                 drive = self.switcher.update(state, period_index * self.dt_s).tolist()

@@ -134,6 +134,15 @@ def topics_parameter(topics=BENCH_TOPICS) -> str:
     return '[' + ','.join(f'"{t}:{ty}"' for t, ty in topics) + ']'
 
 
+#: Start order of the graph roles: consumers before the simulator, which waits for them.
+START_ORDER = ('recorder', 'hw', 'estimator', 'controller', 'sim')
+
+#: The bench graph's simulator waits for: hw + recorder on the samples, controller + recorder
+#: on the hw state, sim + recorder on the commands.
+BENCH_WAIT_FOR = ('/bbh/daq/sample=2', '/bbh/hw/state=2', '/bbh/control/valve_command=2',
+                  '/bbh/daq/command=2')
+
+
 def run_bench_graph(install_dir: pathlib.Path, params_file: pathlib.Path,
                     run_dir: pathlib.Path, domain_id: int, overlay: str = '',
                     storage_id: str = 'mcap', sim_timeout_s: float = 600.0,
@@ -147,26 +156,55 @@ def run_bench_graph(install_dir: pathlib.Path, params_file: pathlib.Path,
     node is started and with ``'sim_exiting'`` when the simulator has exited,
     before the other nodes are stopped (``./bbh bench`` reads CPU times there).
     """
+    return run_graph(install_dir, [params_file], run_dir, domain_id,
+                     ('recorder', 'hw', 'controller', 'sim'), BENCH_TOPICS, BENCH_WAIT_FOR,
+                     overlay=overlay, storage_id=storage_id, sim_timeout_s=sim_timeout_s,
+                     env_extra=env_extra, probe=probe)
+
+
+def run_graph(install_dir: pathlib.Path, params_files: list[pathlib.Path],
+              run_dir: pathlib.Path, domain_id: int, nodes=START_ORDER, topics=BENCH_TOPICS,
+              wait_for=BENCH_WAIT_FOR, overlay: str = '', storage_id: str = 'mcap',
+              sim_timeout_s: float = 600.0, env_extra: dict[str, str] | None = None,
+              probe=None) -> pathlib.Path:
+    """Run the roles ``nodes`` as separate processes until the simulator exits.
+
+    ``params_files`` are passed to every node in order, then ``overlay`` (YAML
+    text, written to ``run_dir/overlay.yaml``).  The recorder (if in ``nodes``)
+    stores ``topics`` ((topic, type) pairs) in ``run_dir/bag``; the simulator
+    waits for the ``wait_for`` subscriber counts (``"/topic=count"``).  The
+    params files are copied into the recording, the first as ``params.yaml``.
+    ``env_extra`` and ``probe`` as for :func:`run_bench_graph`.
+    :returns: the recording directory.
+    :raises GraphError: when a node is missing, the simulator fails or another node fails.
+    """
+    unknown = [n for n in nodes if n not in EXECUTABLES]
+    if unknown or 'sim' not in nodes:
+        raise GraphError(f'nodes {list(nodes)}: need "sim"; unknown roles {unknown} '
+                         f'(known: {", ".join(EXECUTABLES)})')
     run_dir.mkdir(parents=True, exist_ok=True)
     bag_dir = run_dir / 'bag'
     if bag_dir.exists():
         shutil.rmtree(bag_dir)
-    files = [params_file]
+    files = [pathlib.Path(f) for f in params_files]
     if overlay:
         (run_dir / 'overlay.yaml').write_text(overlay)
         files.append(run_dir / 'overlay.yaml')
     graph = Graph(install_dir, files, run_dir / 'logs', domain_id)
     if env_extra:
         graph.env = {**node_environment(domain_id), **env_extra}
+    order = [r for r in START_ORDER if r in nodes] + [r for r in nodes if r not in START_ORDER]
+    order = [r for r in order if r != 'sim'] + ['sim']
     with graph:
-        graph.start('recorder', {'output_dir': str(bag_dir), 'storage_id': storage_id,
-                                 'topics': topics_parameter()})
-        graph.start('hw')
-        graph.start('controller')
-        # hw + recorder on the samples; controller + recorder on the hw state
-        graph.start('sim', {'wait_for_subscribers':
-                            '["/bbh/daq/sample=2","/bbh/hw/state=2",'
-                            '"/bbh/control/valve_command=2","/bbh/daq/command=2"]'})
+        for role in order:
+            if role == 'recorder':
+                graph.start('recorder', {'output_dir': str(bag_dir), 'storage_id': storage_id,
+                                         'topics': topics_parameter(topics)})
+            elif role == 'sim':
+                graph.start('sim', {'wait_for_subscribers':
+                                    '[' + ','.join(f'"{w}"' for w in wait_for) + ']'})
+            else:
+                graph.start(role)
         if probe is not None:
             probe(graph, 'started')
         code = graph.wait('sim', sim_timeout_s)
@@ -175,7 +213,7 @@ def run_bench_graph(install_dir: pathlib.Path, params_file: pathlib.Path,
         codes = graph.stop()
     bag_dir.mkdir(parents=True, exist_ok=True)
     for f in files:
-        shutil.copy(f, bag_dir / ('params.yaml' if f == params_file else f.name))
+        shutil.copy(f, bag_dir / ('params.yaml' if f == files[0] else f.name))
     if code != 0:
         raise GraphError(f'simulator exited with {code}:\n{graph.log("sim")[-3000:]}')
     bad = {r: c for r, c in codes.items() if r != 'sim' and c not in (0, -signal.SIGINT)}

@@ -1,60 +1,242 @@
-"""``./bbh demo`` and ``./bbh run SCENARIO``: run a scenario through the ROS graph, record, analyse.
+"""``./bbh demo`` and ``./bbh run SCENARIO``: run a scenario, record it, analyse it.
 
-A scenario is a params file: ``config/<robot>.yaml`` optionally followed by
-an overlay ``config/scenarios/<name>.yaml``.  The run goes to
-``runs/<name>-<UTC time>/``: the rosbag2 recording in ``bag/`` (with the
-params used), node logs in ``logs/``, and the analysis plot next to the bag.
+Scenarios are the files ``config/scenarios/<name>.yaml`` (format in
+:mod:`bbh_tools.scenarios`).  A ``graph`` scenario runs the ROS node graph as
+separate processes, once per sweep value, each recorded as rosbag2; an
+``in_process`` scenario (the fine lift-off threshold sweep) steps the same
+core objects without ROS.  Output goes to ``runs/<name>-<UTC time>/``: per
+run a ``bag/`` (with the params used) and ``logs/``, the plot, and
+``metrics.json``.  ``--json`` prints the metrics as one JSON object on stdout;
+the readable summary goes to stderr.  ``./bbh demo`` runs ``bbh2_self_excited``.
 """
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
 import datetime
+import json
+import math
 import os
 import pathlib
 import sys
+from typing import Any
 
-from . import analyse_cli
-from .graph import GraphError, run_bench_graph
+from . import analyse_cli, scenarios
+from .graph import GraphError, run_graph
 
 ROOT = pathlib.Path(os.environ.get('BBH_ROOT', pathlib.Path.cwd()))
+DEMO = 'bbh2_self_excited'
 
-#: scenario name -> (robot params file, overlay or None)
-SCENARIOS = {
-    'bbh1_bench': ('config/bbh1.yaml', None),
-}
-DEMO = 'bbh1_bench'
+
+def _say(msg: str) -> None:
+    print(f'[bbh] {msg}', file=sys.stderr, flush=True)
+
+
+def _label(sc: scenarios.Scenario, value: Any) -> str:
+    return 'run' if value is None else f'{sc.sweep_parameter.rsplit(".", 1)[-1]}_{value:g}'
+
+
+def _fmt(x, scale=1.0, digits=2) -> str:
+    return '-' if x is None or (isinstance(x, float) and not math.isfinite(x)) else \
+        f'{x * scale:.{digits}f}'
+
+
+# --------------------------------------------------------------------------- graph runs
+
+def run_graph_point(sc: scenarios.Scenario, value: Any, run_dir: pathlib.Path, domain: int,
+                    storage: str = 'mcap', install: pathlib.Path | None = None) -> pathlib.Path:
+    """One graph run of ``sc`` with the sweep parameter at ``value``; returns the recording."""
+    nodes, topics, wait_for = scenarios.GRAPHS[sc.graph]
+    return run_graph(install or ROOT / 'install', sc.params, run_dir, domain, nodes, topics,
+                     wait_for, overlay=sc.overlay_text(value), storage_id=storage)
+
+
+def _trend(values: list, ys: list, sign: int) -> bool | None:
+    pairs = [(v, y) for v, y in zip(values, ys) if y is not None]
+    if len(pairs) < 2:
+        return None
+    pairs.sort()
+    return all(sign * (b[1] - a[1]) > 0.0 for a, b in zip(pairs[:-1], pairs[1:]))
+
+
+def _references(sc: scenarios.Scenario, run: dict) -> dict:
+    out = {}
+    for metric, table in sc.reference.items():
+        for v, ref in table.items():
+            if run['value'] is not None and math.isclose(float(v), float(run['value'])):
+                got = run.get(metric)
+                out[metric] = {'thesis': ref, 'deviation': None if got is None else
+                               (got - ref) / ref}
+    return out
+
+
+def run_hopping_graph(sc: scenarios.Scenario, run_dir: pathlib.Path, domain: int,
+                      storage: str) -> dict:
+    from .scenario_analysis import hopping_metrics, hopping_series, plot_spring_displacement
+    runs, series = [], []
+    for value in sc.points():
+        label = _label(sc, value)
+        _say(f'{sc.name} {label}: {sc.duration_s:g} s of sim time through the ROS graph '
+             f'(domain {domain})')
+        bag = run_graph_point(sc, value, run_dir / label, domain, storage)
+        s = hopping_series(bag)
+        m = hopping_metrics(s, sc.analysis_start_s)
+        run = {'value': value, 'label': label, 'bag': str(bag), **m}
+        run['reference'] = _references(sc, run)
+        runs.append(run)
+        series.append((label, s))
+    plot = run_dir / f'{sc.name}.png'
+    plot_spring_displacement(series, plot, sc.description,
+                             window_s=(sc.analysis_start_s - 1.0, sc.duration_s))
+    out = {'scenario': sc.name, 'description': sc.description, 'runner': 'graph',
+           'run_dir': str(run_dir), 'plot': str(plot), 'sweep_parameter': sc.sweep_parameter,
+           'analysis_start_s': sc.analysis_start_s, 'runs': runs}
+    if sc.sweep_parameter:
+        vals = [r['value'] for r in runs]
+        out['trends'] = {
+            'amplitude_rises': _trend(vals, [r['spring_displacement_amplitude_m'] for r in runs], 1),
+            'frequency_falls': _trend(vals, [r['hop_frequency_hz'] for r in runs], -1)}
+    return out
+
+
+# --------------------------------------------------------------------------- in-process runs
+
+def _in_process_point(args) -> dict:
+    sc_name, root, value = args
+    from bbh_core.analysis.hopping import analyse_hopping
+    from bbh_core.experiments import parse_schedule, run_switched
+    from bbh_core.params import RobotParams, is_robot_key
+    sc = scenarios.load(root, sc_name)
+    sim = sc.node_values('bbh_sim', value)
+    robot = RobotParams.from_values({k: v for k, v in sim.items() if is_robot_key(k)})
+    ctrl = sc.node_values('bbh_controller', value)
+    tr = run_switched(robot, ctrl, ctrl['controller'], parse_schedule(ctrl.get('switch_schedule', [])),
+                      sc.duration_s, float(ctrl.get('velocity_cutoff_hz', 50.0)))
+    keep = tr.time_s >= sc.analysis_start_s - 1e-9
+    m = analyse_hopping(tr.time_s[keep], tr.spring_extension_m[keep], settle_s=0.0).to_dict()
+    return {'value': value, 'label': _label(sc, value), **m}
+
+
+def run_in_process(sc: scenarios.Scenario, run_dir: pathlib.Path, workers: int) -> dict:
+    from bbh_core.analysis import describing_function as dfa
+    from bbh_core.experiments import lift_off_threshold
+    _say(f'{sc.name}: {len(sc.points())} in-process runs of {sc.duration_s:g} s '
+         f'({workers} workers)')
+    jobs = [(sc.name, ROOT, v) for v in sc.points()]
+    if workers > 1:
+        with concurrent.futures.ProcessPoolExecutor(workers) as pool:
+            runs = list(pool.map(_in_process_point, jobs))
+    else:
+        runs = [_in_process_point(j) for j in jobs]
+    vals = [r['value'] for r in runs]
+    threshold = lift_off_threshold(vals, [r['lift_off_fraction'] for r in runs])
+    df = dfa.lift_off_threshold()
+    out = {'scenario': sc.name, 'description': sc.description, 'runner': 'in_process',
+           'run_dir': str(run_dir), 'sweep_parameter': sc.sweep_parameter,
+           'analysis_start_s': sc.analysis_start_s, 'runs': runs,
+           'lift_off_threshold': threshold if math.isfinite(threshold) else None,
+           'describing_function_threshold': df.saturation_threshold}
+    plot = run_dir / f'{sc.name}.png'
+    _plot_threshold(out, plot)
+    out['plot'] = str(plot)
+    return out
+
+
+def _plot_threshold(out: dict, path: pathlib.Path) -> None:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    v = [r['value'] for r in out['runs']]
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    a1.plot(v, [r['lift_off_fraction'] or 0.0 for r in out['runs']], 'o-')
+    a1.axvline(out['describing_function_threshold'], color='r', ls='--',
+               label=f'describing function S_t = {out["describing_function_threshold"]:.4f}')
+    if out['lift_off_threshold'] is not None:
+        a1.axvline(out['lift_off_threshold'], color='k', ls=':',
+                   label=f'full model {out["lift_off_threshold"]:.4f}')
+    a1.set_ylabel('lift-off fraction')
+    a1.legend(fontsize=8)
+    a2.plot(v, [1e3 * r['spring_displacement_amplitude_m'] for r in out['runs']], 's-')
+    a2.set_ylabel('l_s amplitude [mm]')
+    a2.set_xlabel('saturation limit S')
+    for a in (a1, a2):
+        a.grid(alpha=0.3)
+    fig.suptitle(out['description'], fontsize=9)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# --------------------------------------------------------------------------- summary
+
+def summary(out: dict) -> str:
+    """Readable summary of a hopping scenario's metrics."""
+    lines = [f'{out["scenario"]}: {out["description"]}']
+    param = out.get('sweep_parameter') or '-'
+    lines.append(f'  {"run":<22} {"hop f [Hz]":>10} {"l_s amp [mm]":>12} {"lift-off":>9} '
+                 f'{"truth f":>8} {"truth amp":>9} {"est err [mm]":>12}  thesis')
+    for r in out['runs']:
+        t = r.get('truth') or {}
+        ref = '; '.join(f'{k.split("_")[1] if "_" in k else k} {v["thesis"]} '
+                        f'({_fmt(v["deviation"], 100, 0)} %)'
+                        for k, v in (r.get('reference') or {}).items())
+        lines.append(
+            f'  {r["label"]:<22} {_fmt(r["hop_frequency_hz"]):>10} '
+            f'{_fmt(r["spring_displacement_amplitude_m"], 1e3):>12} '
+            f'{_fmt(r["lift_off_fraction"]):>9} {_fmt(t.get("hop_frequency_hz")):>8} '
+            f'{_fmt(t.get("spring_displacement_amplitude_m"), 1e3):>9} '
+            f'{_fmt(r.get("estimator_rms_error_m"), 1e3, 3):>12}  {ref}')
+    lines.append(f'  swept: {param}; metrics from t >= {out["analysis_start_s"]:g} s')
+    if 'trends' in out:
+        lines.append(f'  amplitude rises with the swept value: {out["trends"]["amplitude_rises"]}; '
+                     f'hop frequency falls: {out["trends"]["frequency_falls"]}')
+    if 'describing_function_threshold' in out:
+        lines.append(f'  lift-off threshold (lift-off in half the cycles): full model '
+                     f'{_fmt(out["lift_off_threshold"], 1, 4)}, describing function '
+                     f'S_t = {out["describing_function_threshold"]:.4f} (eq 5-38)')
+    lines.append(f'  plot: {out["plot"]}')
+    return '\n'.join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog='bbh run', description=__doc__)
-    parser.add_argument('scenario', help=f'demo, or one of: {", ".join(SCENARIOS)}')
+    parser.add_argument('scenario', help='demo, or one of config/scenarios/*.yaml: '
+                        + ', '.join(scenarios.available(ROOT)))
     parser.add_argument('--json', action='store_true', help='print the metrics as one JSON object')
     parser.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
     parser.add_argument('--out', type=pathlib.Path, help='run directory (default runs/...)')
+    parser.add_argument('--workers', type=int, default=2, help='processes for in-process sweeps')
     args = parser.parse_args(argv)
     name = DEMO if args.scenario == 'demo' else args.scenario
-    if name not in SCENARIOS:
-        print(f'[bbh] error: unknown scenario {args.scenario!r}; available: demo, '
-              f'{", ".join(SCENARIOS)}', file=sys.stderr)
+    try:
+        sc = scenarios.load(ROOT, name)
+    except scenarios.ScenarioError as exc:
+        _say(f'error: {exc}')
         return 2
-    params, overlay = SCENARIOS[name]
     stamp = datetime.datetime.now(datetime.timezone.utc).strftime('%Y%m%dT%H%M%SZ')
     run_dir = args.out or ROOT / 'runs' / f'{name}-{stamp}'
-    overlay_text = (ROOT / overlay).read_text() if overlay else ''
     domain = int(os.environ.get('ROS_DOMAIN_ID', '42'))
-    print(f'[bbh] running {name} through the ROS graph (domain {domain}) -> {run_dir}',
-          file=sys.stderr, flush=True)
     try:
-        bag = run_bench_graph(ROOT / 'install', ROOT / params, run_dir, domain,
-                              overlay=overlay_text, storage_id=args.storage)
+        if sc.analysis == 'bench':
+            _say(f'running {name} through the ROS graph (domain {domain}) -> {run_dir}')
+            bag = run_graph_point(sc, None, run_dir, domain, args.storage)
+            _say(f'recording: {bag}')
+            cli = [str(bag), '--plot', str(run_dir / 'bench.png')]
+            return analyse_cli.main(cli + (['--json'] if args.json else []))
+        if sc.runner == 'in_process':
+            out = run_in_process(sc, run_dir, max(1, args.workers))
+        else:
+            out = run_hopping_graph(sc, run_dir, domain, args.storage)
     except GraphError as exc:
-        print(f'[bbh] error: {exc}', file=sys.stderr)
+        _say(f'error: {exc}')
         return 1
-    print(f'[bbh] recording: {bag}', file=sys.stderr, flush=True)
-    cli = [str(bag), '--plot', str(run_dir / 'bench.png')]
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / 'metrics.json').write_text(json.dumps(out, indent=1))
+    print(summary(out), file=sys.stderr, flush=True)
     if args.json:
-        cli.append('--json')
-    return analyse_cli.main(cli)
+        print(json.dumps(out))
+    return 0
 
 
 if __name__ == '__main__':

@@ -19,7 +19,14 @@ Per control period k (period dt):
 
 F_0, the static (weight) part of the force, is the force measured when the
 controller engages (first update after :meth:`reset`, or
-:meth:`initialise_from`).  The thesis removes the weight with the high-pass
+:meth:`initialise_from`).  With ``engage_s`` > 0 the controller first holds
+the legs at ``offset_m`` on the same modal loop (x_d = offset, u_v = 0) and
+engages at the first period with t >= ``engage_s``, F_0 then being the mean
+force over the last ``bias_window_s`` before it: the full model never stands
+still on the position hold (oil compressibility and valve backlash keep the
+leg force swinging by several hundred newtons, §5.2.3 / Fig 5.17), so a
+single-sample F_0 would put a random bias of up to K_u·400 N ≫ S on the
+saturation input.  The thesis removes the weight with the high-pass
 filter, but places that filter after the saturation (eq 5-27), where the
 weight alone (K_u M g ≈ 0.74 ≫ S) would hold the saturation at its limit and
 no force variation could pass.  Subtracting the engagement force keeps the
@@ -52,13 +59,17 @@ class SelfExcitedController:
     name = 'self_excited'
 
     def __init__(self, loop: ModalLoop, force_gain_m_per_n: float, saturation_limit: float,
-                 high_pass_cutoff_rad_s: float, offset_m: float):
+                 high_pass_cutoff_rad_s: float, offset_m: float, engage_s: float = 0.0,
+                 bias_window_s: float = 0.0):
         self.loop = loop
         self.force_gain_m_per_n = force_gain_m_per_n
         self.saturation_limit = saturation_limit
         self.offset_m = offset_m
         self.cmd = CommandFilter(high_pass_cutoff_rad_s, loop.dt_s)
         self.force_bias_n: float | None = None
+        self.engage_s = engage_s
+        self._bias_n = max(1, int(round(bias_window_s / loop.dt_s))) if bias_window_s > 0 else 0
+        self._forces: list[float] = []
         self.last_demand_m = offset_m
         self.last_saturation_input = 0.0
         self.last_command_velocity = 0.0
@@ -79,6 +90,10 @@ class SelfExcitedController:
             f('ki_per_s_m', 'average-position integral gain K_i [1/(s m)] (Table 5.2)',
               minimum=0.0),
             f('offset_m', 'average position the demand returns to, 0 = mid-stroke [m]'),
+            f('engage_s', 'hold at offset_m until this time, then engage [s] (0 = at once)',
+              minimum=0.0, default=0.0),
+            f('bias_window_s', 'F_0 = mean force over this window before engaging [s] '
+              '(0 = the force of the engaging period)', minimum=0.0, default=0.0),
         ] + modal_specs('modal')
 
     @classmethod
@@ -89,12 +104,14 @@ class SelfExcitedController:
         loop = ModalLoop.from_values(v, robot, 'modal',
                                      average_gains=(v[f'{p}.kp_per_m'], v[f'{p}.ki_per_s_m']))
         return cls(loop, v[f'{p}.force_gain_m_per_n'], v[f'{p}.saturation_limit'],
-                   v[f'{p}.high_pass_cutoff_rad_s'], v[f'{p}.offset_m'])
+                   v[f'{p}.high_pass_cutoff_rad_s'], v[f'{p}.offset_m'],
+                   v[f'{p}.engage_s'], v[f'{p}.bias_window_s'])
 
     def reset(self) -> None:
         self.loop.reset()
         self.cmd.reset(0.0)
         self.force_bias_n = None
+        self._forces = []
 
     def _force_n(self, state) -> float:
         f = np.asarray(state.actuator_force_n, dtype=float)
@@ -102,8 +119,10 @@ class SelfExcitedController:
         return f[i1] + f[i2]
 
     def _engage(self, state) -> None:
-        """Bias = present force; demand starts at the present average position."""
-        self.force_bias_n = self._force_n(state)
+        """Bias = present force (or the window mean); demand starts at the present position."""
+        self.force_bias_n = float(np.mean(self._forces)) if self._forces else \
+            self._force_n(state)
+        self._forces = []
         self.cmd.reset(self.loop.modal_positions(state.piston_position_m)[0] - self.offset_m)
 
     def _command(self, state) -> tuple[float, float, float]:
@@ -114,7 +133,20 @@ class SelfExcitedController:
         z, u_v = self.cmd.outputs(a_s)                                     # eqs 5-27, 5-28
         return self.offset_m + z, u_v, a_s
 
+    def _holding(self, state, t_s: float) -> bool:
+        """Before engage_s: remember the force for the bias window."""
+        if self.force_bias_n is not None or t_s >= self.engage_s - 1e-12:
+            return False
+        if self._bias_n:
+            self._forces.append(self._force_n(state))
+            del self._forces[:-self._bias_n]
+        return True
+
     def update(self, state, t_s: float) -> np.ndarray:
+        if self._holding(state, t_s):
+            self.last_demand_m = self.offset_m
+            self.last_command_velocity = 0.0
+            return self.loop.update(self.offset_m, 0.0, state.piston_position_m, t_s)
         if self.force_bias_n is None:
             self._engage(state)
         x_d, u_v, a_s = self._command(state)
@@ -125,6 +157,9 @@ class SelfExcitedController:
         return drive
 
     def initialise_from(self, last_drive, state, t_s: float) -> None:
+        if t_s < self.engage_s - 1e-12:
+            self.loop.initialise(last_drive, self.offset_m, 0.0, state.piston_position_m, t_s)
+            return
         self._engage(state)
         x_d, u_v, _ = self._command(state)
         self.loop.initialise(last_drive, x_d, u_v, state.piston_position_m, t_s)

@@ -1,0 +1,22 @@
+# BBH2 self-excited hopping lift-off threshold (thesis §5.2.2 eqs 5-36..5-38, §5.2.3): S swept
+# finely on the full model, in-process (same core objects as the graph, no ROS, no estimator:
+# l_s from the plant's spring extension).  Reported beside the describing-function S_t = 0.0133.
+scenario:
+  description: BBH2 lift-off threshold of self-excited hopping, fine S sweep (eqs 5-36..5-38)
+  params: [config/bbh2.yaml, config/controllers_bbh2.yaml]
+  runner: in_process
+  analysis: hopping
+  analysis_start_s: 3.5                       # as bbh2_self_excited
+  sweep:
+    parameter: bbh_controller.self_excited.saturation_limit
+    values: [0.008, 0.010, 0.011, 0.012, 0.013, 0.014, 0.015, 0.016, 0.017, 0.018, 0.019, 0.020, 0.022, 0.025]
+overlay:
+  bbh_sim:
+    ros__parameters:
+      duration_s: 8.0
+  bbh_controller:
+    ros__parameters:
+      controller: self_excited
+      self_excited:
+        engage_s: 2.0                         # as bbh2_self_excited
+        bias_window_s: 0.5                    # as bbh2_self_excited

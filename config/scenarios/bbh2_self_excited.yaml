@@ -1,0 +1,34 @@
+# BBH2 self-excited hopping (thesis §5.2.3, Figs 5.16 and 5.17): the robot stands on the modal
+# position hold (legs at mid-stroke, hip at 45 deg) for 2 s after the 5 mm drop, then the
+# self_excited controller engages on sim time (engage_s); the saturation S is swept.
+# Graph: sim -> hw -> estimator -> controller (on the estimator's HopperState) -> hw -> sim.
+scenario:
+  description: BBH2 self-excited hopping, saturation S swept (§5.2.3, Fig 5.16)
+  params: [config/bbh2.yaml, config/controllers_bbh2.yaml, config/estimator_bbh2.yaml]
+  runner: graph
+  graph: estimator_chain
+  analysis: hopping
+  analysis_start_s: 3.5                       # 1.5 s after engaging: the limit cycle has built up
+  sweep:
+    parameter: bbh_controller.self_excited.saturation_limit
+    values: [0.0, 0.01, 0.02, 0.03]           # §5.2.3: S = 0 (Fig 5.17) and 0.01-0.03 (Fig 5.16)
+  reference:
+    hop_frequency_hz: {0.01: 2.25, 0.02: 2.15}   # §5.2.3: measured hopping frequencies
+overlay:
+  bbh_sim:
+    ros__parameters:
+      duration_s: 8.0
+  bbh_controller:
+    ros__parameters:
+      input: hopper_state                     # issue 4: the controller reads the estimator
+      controller: self_excited
+      self_excited:
+        engage_s: 2.0                         # stand 2 s on the modal hold after the 5 mm drop, then hop (sim time)
+        bias_window_s: 0.5                    # F_0 = mean leg force over the last 0.5 s of standing
+      switchable_controllers: [pi_position]   # declares config/bbh2.yaml's pi_position/demand keys
+  bbh_estimator:
+    ros__parameters:
+      estimator:
+        foot_tip_along_foot_m: -0.155         # config/bbh2.yaml contact.left_toe (toe 155 mm from E, away from F)
+        hip_base_point_m: [0.2404163, -0.0989949]   # config/bbh2.yaml actuators.hip.base_point_m
+        hip_rod_point_m: [0.0, 0.100]         # config/bbh2.yaml actuators.hip.rod_point_m

@@ -1,0 +1,29 @@
+# BBH2 sinusoid excitation (thesis §4.3.2, Figs 4.13-4.15): a 2 mm sine on the average leg
+# position through the modal loop at 1, 2 and 3 Hz, after 2 s standing on the modal hold.
+# Graph: sim -> hw -> estimator -> controller (on the estimator's HopperState) -> hw -> sim.
+scenario:
+  description: BBH2 sinusoid excitation, 2 mm through modal (§4.3.2, Figs 4.13-4.15)
+  params: [config/bbh2.yaml, config/controllers_bbh2.yaml, config/estimator_bbh2.yaml]
+  runner: graph
+  graph: estimator_chain
+  analysis: hopping
+  analysis_start_s: 3.0                       # 1 s after the sine starts
+  sweep:
+    parameter: bbh_controller.sine_excitation.frequency_hz
+    values: [1.0, 2.0, 3.0]                # §4.3.2: 1, 2 and 3 Hz
+overlay:
+  bbh_sim:
+    ros__parameters:
+      duration_s: 7.0
+  bbh_controller:
+    ros__parameters:
+      input: hopper_state                     # issue 4: the controller reads the estimator
+      controller: modal                       # §4.3.1: stand on the position hold first
+      switch_schedule: ["2.0=sine_excitation"]  # start the sine at t = 2 s (sim time)
+      switchable_controllers: [pi_position]   # declares config/bbh2.yaml's pi_position/demand keys
+  bbh_estimator:
+    ros__parameters:
+      estimator:
+        foot_tip_along_foot_m: -0.155         # config/bbh2.yaml contact.left_toe (toe 155 mm from E, away from F)
+        hip_base_point_m: [0.2404163, -0.0989949]   # config/bbh2.yaml actuators.hip.base_point_m
+        hip_rod_point_m: [0.0, 0.100]         # config/bbh2.yaml actuators.hip.rod_point_m

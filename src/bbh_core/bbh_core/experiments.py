@@ -1,0 +1,126 @@
+"""In-process scenario runs on the full-robot plant: controllers switched on a sim-time schedule.
+
+The loop per control period k is the graph's (``bbh_sim`` -> ``bbh_hw`` ->
+``bbh_controller``): plant ground truth -> sensor emulation (ADC volts) ->
+calibration (SI) -> :class:`~bbh_core.control.base.ControlInputBuilder`
+(velocity, Paper 3 eq 17 force) -> :class:`~bbh_core.control.registry.ControllerSwitcher`
+-> DAC volts -> plant integrates period k.  The estimator is left out: the
+BBH2 controllers of §4.3 and §5.2 read positions and forces only, and the
+spring extension is taken from the plant's ground truth.
+
+A schedule entry ``(t_s, name)`` switches to controller ``name`` at the first
+period with ``k dt >= t_s`` (bumplessly, as the controller node's
+``switch_schedule`` does), e.g. ``[(2.0, 'self_excited')]``: stand on the
+modal position hold first, then engage self-excited hopping (§5.2.3).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from .control.base import ControlInputBuilder
+from .control.registry import ControllerSwitcher
+from .daq import Calibration, SensorEmulator
+from .params import RobotParams
+from .plant import make_plant
+
+
+@dataclass
+class ExperimentTrace:
+    """Per-period log: ``time_s`` (n,); ``drive`` / ``piston_position_m`` (n, n_actuators);
+    ``spring_extension_m`` / ``in_contact`` (n, n_legs); ``body_height_m`` (n,)."""
+
+    time_s: np.ndarray
+    drive: np.ndarray
+    piston_position_m: np.ndarray
+    spring_extension_m: np.ndarray
+    in_contact: np.ndarray
+    body_height_m: np.ndarray
+
+
+def parse_schedule(entries: Sequence[str]) -> list[tuple[float, str]]:
+    """``["2.0=self_excited", ...]`` -> ``[(2.0, 'self_excited'), ...]`` sorted by time.
+
+    :raises ValueError: naming the entry that is not ``"<seconds>=<controller>"``.
+    """
+    out = []
+    for entry in entries:
+        t, sep, name = str(entry).partition('=')
+        try:
+            t_s = float(t)
+        except ValueError:
+            t_s = float('nan')
+        if not sep or not name or not math.isfinite(t_s) or t_s < 0.0:
+            raise ValueError(f'switch_schedule entry {entry!r} is not "<seconds>=<controller>"')
+        out.append((t_s, name.strip()))
+    return sorted(out)
+
+
+def run_switched(robot: RobotParams, controller_values: Mapping[str, Any], initial: str,
+                 schedule: Sequence[tuple[float, str]], duration_s: float,
+                 velocity_cutoff_hz: float = 50.0) -> ExperimentTrace:
+    """Run ``initial`` then the scheduled controllers on a fresh plant for ``duration_s`` [s].
+
+    ``controller_values`` are the flat controller-node keys (e.g.
+    ``self_excited.saturation_limit``) of every controller involved.
+    """
+    plant = make_plant(robot)
+    sensors = SensorEmulator(robot)
+    cal = Calibration(robot)
+    names = [initial] + [n for _, n in schedule]
+    switcher = ControllerSwitcher(names, initial, controller_values, robot)
+    builder = ControlInputBuilder(robot, velocity_cutoff_hz)
+    dt = robot.control_period_s
+    n = int(round(duration_s / dt))
+    na = len(robot.actuators)
+    nl = len(robot.mechanism.feet) if robot.mechanism is not None else 0
+    t = np.arange(n) * dt
+    drive = np.zeros((n, na))
+    pos = np.zeros((n, na))
+    ls = np.zeros((n, nl))
+    contact = np.zeros((n, nl), dtype=bool)
+    body = np.zeros(n)
+    pending = list(schedule)
+    for k in range(n):
+        while pending and k * dt >= pending[0][0] - 1e-12:
+            switcher.request_switch(pending.pop(0)[1])
+        truth = plant.snapshot()
+        measured = cal.to_si(sensors.analog_inputs_v(truth.piston_position_m,
+                                                     truth.piston_pressure_pa))
+        state = builder.build(measured.piston_position_m, measured.piston_pressure_pa)
+        u = switcher.update(state, k * dt)
+        drive[k] = u
+        pos[k] = truth.piston_position_m
+        if truth.spring_extension_m is not None:
+            ls[k] = truth.spring_extension_m
+        contact[k] = truth.in_contact
+        body[k] = truth.body_pose[1]
+        plant.step_period(cal.outputs_to_valve_volts(cal.drive_to_outputs_v(u)))
+    return ExperimentTrace(t, drive, pos, ls, contact, body)
+
+
+def lift_off_threshold(values: Sequence[float], lift_off_fractions: Sequence[float],
+                       min_fraction: float = 0.5) -> float:
+    """Lowest swept value from which every larger value lifts off in ``min_fraction`` of cycles.
+
+    Linear interpolation between the last value below and the first value at or
+    above ``min_fraction`` (of the lift-off fraction).  NaN fractions (no
+    cycles) count as 0.  :returns: NaN when the largest value does not lift off.
+    """
+    x = np.asarray(values, dtype=float)
+    f = np.nan_to_num(np.asarray(lift_off_fractions, dtype=float), nan=0.0)
+    order = np.argsort(x)
+    x, f = x[order], f[order]
+    above = f >= min_fraction
+    if not above[-1]:
+        return float('nan')
+    i = len(x) - 1
+    while i > 0 and above[i - 1]:
+        i -= 1
+    if i == 0:
+        return float(x[0])
+    x0, x1, f0, f1 = x[i - 1], x[i], f[i - 1], f[i]
+    return float(x0 + (min_fraction - f0) * (x1 - x0) / (f1 - f0))

@@ -1,0 +1,132 @@
+"""Analysis of scenario recordings: hopping metrics from a bag, and the Fig 5.16 style plot.
+
+The science is :func:`bbh_core.analysis.hopping.analyse_hopping`; this module
+only turns recorded messages into arrays (SI units, one row per control
+period) and the metrics into text and figures.  No rclpy import.
+"""
+from __future__ import annotations
+
+import math
+import pathlib
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from bbh_core.analysis.hopping import analyse_hopping
+
+TOPIC_HOPPER = '/bbh/estimation/hopper_state'
+TOPIC_BODY = '/bbh/sim/body_truth'
+
+
+@dataclass
+class HoppingSeries:
+    """Per-period arrays of one recording.
+
+    ``time_s`` (n,); ``spring_displacement_m`` (n, n_legs) from the estimator's
+    HopperState (heel encoders, eqs 4-1..4-4); ``truth_spring_extension_m``
+    (n, n_legs) and ``in_contact`` (n, n_legs) from the simulator's BodyTruth
+    on the same periods (NaN / False where a period has no truth message).
+    """
+
+    time_s: np.ndarray
+    spring_displacement_m: np.ndarray
+    truth_spring_extension_m: np.ndarray
+    in_contact: np.ndarray
+
+
+def _stamp_s(msg) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
+def _last_per_period(messages) -> dict[int, Any]:
+    """period_index -> last message of that period (the start-up handshake may repeat 0)."""
+    return {int(m.period_index): m for _, m in messages}
+
+
+def hopping_series(bag: pathlib.Path) -> HoppingSeries:
+    """Read the estimator and truth spring signals of a recording.
+
+    :raises ValueError: when the recording has no HopperState messages.
+    """
+    from .bag import read_recording
+    data = read_recording(bag, topics=[TOPIC_HOPPER, TOPIC_BODY])
+    est = _last_per_period(data[TOPIC_HOPPER])
+    if not est:
+        raise ValueError(f'{bag}: no {TOPIC_HOPPER} messages recorded')
+    truth = _last_per_period(data[TOPIC_BODY])
+    ks = sorted(est)
+    n_legs = len(est[ks[0]].spring_displacement_m)
+    t = np.array([_stamp_s(est[k]) for k in ks])
+    ls = np.array([np.asarray(est[k].spring_displacement_m, dtype=float) for k in ks])
+    ls_true = np.full((len(ks), n_legs), np.nan)
+    contact = np.zeros((len(ks), n_legs), dtype=bool)
+    for i, k in enumerate(ks):
+        b = truth.get(k)
+        if b is not None and len(b.spring_extension_m) == n_legs:
+            ls_true[i] = b.spring_extension_m
+            contact[i] = np.asarray(b.in_contact, dtype=bool)
+    return HoppingSeries(t, ls.reshape(len(ks), n_legs), ls_true, contact)
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def hopping_metrics(series: HoppingSeries, start_s: float) -> dict[str, Any]:
+    """Metrics of the window ``t >= start_s``: estimator-based, truth-based and their agreement.
+
+    Keys: ``hop_frequency_hz``, ``spring_displacement_amplitude_m``,
+    ``lift_off_fraction``, ``legs`` (from the estimator's l_s, as the thesis
+    measured it), ``truth`` (same from the simulator's spring extension),
+    ``estimator_rms_error_m`` (l_s against truth), ``flight_fraction_truth``
+    (share of periods with both feet off the ground), ``periods``.
+    """
+    keep = series.time_s >= start_s - 1e-9
+    t = series.time_s[keep]
+    est = analyse_hopping(t, series.spring_displacement_m[keep], settle_s=0.0).to_dict()
+    out: dict[str, Any] = dict(est)
+    truth = series.truth_spring_extension_m[keep]
+    rows = np.all(np.isfinite(truth), axis=1)
+    if np.count_nonzero(rows) >= 10:
+        tm = analyse_hopping(t[rows], truth[rows], settle_s=0.0).to_dict()
+        out['truth'] = {k: tm[k] for k in ('hop_frequency_hz', 'spring_displacement_amplitude_m',
+                                          'lift_off_fraction')}
+        err = series.spring_displacement_m[keep][rows] - truth[rows]
+        out['estimator_rms_error_m'] = _finite(float(np.sqrt(np.mean(err ** 2))))
+        out['flight_fraction_truth'] = float(np.mean(~series.in_contact[keep][rows].any(axis=1)))
+    else:
+        out['truth'] = None
+        out['estimator_rms_error_m'] = None
+        out['flight_fraction_truth'] = None
+    out['periods'] = int(np.count_nonzero(keep))
+    return out
+
+
+def plot_spring_displacement(runs: list[tuple[str, HoppingSeries]], path: pathlib.Path,
+                             title: str, window_s: tuple[float, float] | None = None) -> None:
+    """Fig 5.16 style: spring displacement l_s [mm] against time, one panel per run."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(len(runs), 1, figsize=(8, 1.9 * len(runs) + 0.8), sharex=True,
+                             squeeze=False)
+    for ax, (label, s) in zip(axes[:, 0], runs):
+        keep = np.ones_like(s.time_s, dtype=bool) if window_s is None else \
+            (s.time_s >= window_s[0]) & (s.time_s <= window_s[1])
+        for j in range(s.spring_displacement_m.shape[1]):
+            ax.plot(s.time_s[keep], 1e3 * s.spring_displacement_m[keep, j], lw=0.9,
+                    label=f'leg {j + 1} (estimator)')
+        if np.isfinite(s.truth_spring_extension_m).any():
+            ax.plot(s.time_s[keep], 1e3 * s.truth_spring_extension_m[keep, 0], 'k:', lw=0.7,
+                    label='leg 1 (sim truth)')
+        ax.set_ylabel('l_s [mm]')
+        ax.set_title(label, fontsize=9, loc='left')
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=7, loc='upper right', ncol=3)
+    axes[-1, 0].set_xlabel('time [s]')
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,189 @@
+"""Scenario files (``config/scenarios/<name>.yaml``): what to run, record and analyse.
+
+A scenario file is YAML with two sections::
+
+    scenario:
+      description: one line, with the thesis section it reproduces
+      params: [config/bbh2.yaml, ...]      # ROS params files, in order (repo-relative)
+      runner: graph                         # graph (separate processes) | in_process
+      graph: estimator_chain                # node set, see GRAPHS
+      analysis: hopping                     # bench | hopping
+      analysis_start_s: 3.0                 # sim time the metrics start at [s]
+      sweep:                                # optional: one run per value
+        parameter: bbh_controller.self_excited.saturation_limit
+        values: [0.0, 0.01, 0.02, 0.03]
+      reference: {hop_frequency_hz: {0.01: 2.25}}   # optional thesis figures per value
+    overlay:                                # ROS params YAML added after ``params``
+      bbh_sim: {ros__parameters: {duration_s: 8.0}}
+
+Loading validates every key and names the offending one.  No rclpy import.
+"""
+from __future__ import annotations
+
+import copy
+import pathlib
+from dataclasses import dataclass, field
+from typing import Any
+
+import yaml
+
+from .graph import BENCH_TOPICS, BENCH_WAIT_FOR
+
+SCENARIO_DIR = pathlib.Path('config') / 'scenarios'
+
+#: Topics of a BBH2 run through the estimator chain: (topic, type).
+HOPPER_TOPICS = (
+    ('/bbh/hw/state', 'bbh_msgs/msg/HwState'),
+    ('/bbh/estimation/hopper_state', 'bbh_msgs/msg/HopperState'),
+    ('/bbh/control/valve_command', 'bbh_msgs/msg/ValveCommand'),
+    ('/bbh/control/reference', 'sensor_msgs/msg/JointState'),
+    ('/bbh/sim/body_truth', 'bbh_msgs/msg/BodyTruth'),
+    ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray'),
+)
+
+#: graph name -> (roles, recorded topics, simulator's wait_for_subscribers)
+GRAPHS = {
+    'bench': (('recorder', 'hw', 'controller', 'sim'), BENCH_TOPICS, BENCH_WAIT_FOR),
+    # sim -> hw -> estimator -> controller (input hopper_state) -> hw -> sim; recorder on each
+    'estimator_chain': (('recorder', 'hw', 'estimator', 'controller', 'sim'), HOPPER_TOPICS,
+                        ('/bbh/daq/sample=1', '/bbh/hw/state=2',
+                         '/bbh/estimation/hopper_state=2', '/bbh/control/valve_command=2',
+                         '/bbh/sim/body_truth=1')),
+}
+RUNNERS = ('graph', 'in_process')
+ANALYSES = ('bench', 'hopping')
+
+
+class ScenarioError(ValueError):
+    """A scenario file is missing or malformed; the message names the key."""
+
+
+@dataclass
+class Scenario:
+    """One loaded scenario (see the module docstring for the file format)."""
+
+    name: str
+    description: str
+    params: list[pathlib.Path]
+    runner: str
+    graph: str
+    analysis: str
+    analysis_start_s: float
+    overlay: dict[str, Any]
+    sweep_parameter: str | None = None
+    sweep_values: list[Any] = field(default_factory=list)
+    reference: dict[str, dict[Any, float]] = field(default_factory=dict)
+
+    def points(self) -> list[Any]:
+        """The sweep values, or ``[None]`` for a single run."""
+        return list(self.sweep_values) if self.sweep_parameter else [None]
+
+    def overlay_for(self, value: Any) -> dict[str, Any]:
+        """The overlay with the sweep parameter set to ``value`` (None = unchanged)."""
+        doc = copy.deepcopy(self.overlay)
+        if value is not None:
+            node, _, key = self.sweep_parameter.partition('.')
+            tree = doc.setdefault(node, {}).setdefault('ros__parameters', {})
+            *parents, leaf = key.split('.')
+            for p in parents:
+                tree = tree.setdefault(p, {})
+            tree[leaf] = value
+        return doc
+
+    def overlay_text(self, value: Any = None) -> str:
+        doc = self.overlay_for(value)
+        return yaml.safe_dump(doc, sort_keys=False) if doc else ''
+
+    def node_values(self, node: str, value: Any = None) -> dict[str, Any]:
+        """Flat parameters node ``node`` receives from the params files and overlay."""
+        from bbh_core.params import WILDCARD, _flatten, load_params_file
+        out: dict[str, Any] = {}
+        for f in self.params:
+            sections = load_params_file(f)
+            out.update(sections.get(node, sections[WILDCARD]))
+        doc = self.overlay_for(value)
+        for name in (WILDCARD, node):
+            body = doc.get(name, {}).get('ros__parameters') or {}
+            flat: dict[str, Any] = {}
+            _flatten('', body, flat)
+            out.update(flat)
+        return out
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.node_values('bbh_sim')['duration_s'])
+
+
+def available(root: pathlib.Path) -> list[str]:
+    """Scenario names under ``root/config/scenarios``."""
+    return sorted(p.stem for p in (root / SCENARIO_DIR).glob('*.yaml'))
+
+
+def _require(doc: dict, key: str, kind, path: pathlib.Path, default=None):
+    if key not in doc:
+        if default is not None:
+            return default
+        raise ScenarioError(f'{path}: scenario.{key} is missing')
+    value = doc[key]
+    if not isinstance(value, kind) or isinstance(value, bool) and kind is not bool:
+        raise ScenarioError(f'{path}: scenario.{key} = {value!r} must be {kind}')
+    return value
+
+
+def load(root: pathlib.Path, name: str) -> Scenario:
+    """Read and validate ``root/config/scenarios/<name>.yaml``.
+
+    :raises ScenarioError: naming the file and key that is missing or wrong.
+    """
+    path = root / SCENARIO_DIR / f'{name}.yaml'
+    if not path.is_file():
+        raise ScenarioError(f'unknown scenario {name!r}; available: {", ".join(available(root))}')
+    try:
+        doc = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f'{path} is not valid YAML: {exc}') from None
+    unknown = set(doc) - {'scenario', 'overlay'}
+    if unknown or 'scenario' not in doc:
+        raise ScenarioError(f'{path}: top-level keys must be scenario and overlay, got {sorted(doc)}')
+    s = doc['scenario']
+    known = {'description', 'params', 'runner', 'graph', 'analysis', 'analysis_start_s', 'sweep',
+             'reference'}
+    if not isinstance(s, dict) or set(s) - known:
+        raise ScenarioError(f'{path}: unknown scenario keys {sorted(set(s) - known)}')
+    params = _require(s, 'params', list, path)
+    files = [root / p for p in params]
+    for p, f in zip(params, files):
+        if not f.is_file():
+            raise ScenarioError(f'{path}: scenario.params entry {p!r} does not exist')
+    runner = _require(s, 'runner', str, path, 'graph')
+    graph = _require(s, 'graph', str, path, 'bench')
+    analysis = _require(s, 'analysis', str, path)
+    for key, value, choices in (('runner', runner, RUNNERS), ('graph', graph, tuple(GRAPHS)),
+                                ('analysis', analysis, ANALYSES)):
+        if value not in choices:
+            raise ScenarioError(f'{path}: scenario.{key} = {value!r}; choose one of {choices}')
+    start = float(_require(s, 'analysis_start_s', (int, float), path, 0.0))
+    overlay = doc.get('overlay') or {}
+    if not isinstance(overlay, dict):
+        raise ScenarioError(f'{path}: overlay must be a mapping of node sections')
+    sc = Scenario(name, str(_require(s, 'description', str, path)), files, runner, graph,
+                  analysis, start, overlay)
+    if 'sweep' in s:
+        sw = s['sweep']
+        if not isinstance(sw, dict) or set(sw) != {'parameter', 'values'} or \
+                not isinstance(sw['values'], list) or not sw['values'] or \
+                '.' not in str(sw['parameter']):
+            raise ScenarioError(f'{path}: scenario.sweep needs parameter (node.key) and a '
+                                f'non-empty list of values, got {sw!r}')
+        sc.sweep_parameter, sc.sweep_values = str(sw['parameter']), list(sw['values'])
+    if 'reference' in s:
+        ref = s['reference']
+        if not isinstance(ref, dict) or not all(isinstance(v, dict) for v in ref.values()):
+            raise ScenarioError(f'{path}: scenario.reference must map metric -> {{value: number}}')
+        sc.reference = ref
+    try:
+        sc.duration_s
+    except KeyError:
+        raise ScenarioError(f'{path}: no bbh_sim duration_s in the params files or overlay') \
+            from None
+    return sc
