@@ -15,28 +15,43 @@ from conftest import BBH1, INSTALL
 HW_TOPICS = None   # filled lazily (imports bbh_tools)
 
 
+def _section(node, params):
+    lines = [f'{node}:', '  ros__parameters:']
+    lines += [f'    {k}: {v}' for k, v in params.items()]
+    return '\n'.join(lines) + '\n'
+
+
 def start_graph(tmp_path, domain_id, overlay_yaml, roles=('recorder', 'hw', 'controller', 'sim'),
                 sim_params=None, hw_params=None, extra_waits=()):
-    """Start the BBH1 bench graph with a recorder; returns (graph, bag_dir)."""
+    """Start the BBH1 bench graph with a recorder; returns (graph, bag_dir).
+
+    Node settings go into a second params file: a ``-p key:=value`` on the
+    command line does not override a key of the node's own section in
+    config/bbh1.yaml (rcl gives node-specific entries precedence).
+    """
     from bbh_tools.graph import Graph, topics_parameter
+    n = 2 if 'recorder' in roles else 1          # the recorder subscribes to every topic
+    waits = [f'/bbh/daq/sample={n}', f'/bbh/daq/command={n}', *extra_waits]
+    if 'controller' in roles:
+        waits += [f'/bbh/hw/state={n}', f'/bbh/control/valve_command={n}']
+    sim = {'wait_for_subscribers': '[' + ','.join(f'"{w}"' for w in waits) + ']',
+           'startup_settle_s': 1.0}
+    sim.update(sim_params or {})
+    text = overlay_yaml
+    if 'bbh_sim:' in text:
+        text = text.replace('bbh_sim:\n  ros__parameters:\n',
+                            _section('bbh_sim', sim), 1)
+    else:
+        text += _section('bbh_sim', sim)
+    if hw_params:
+        text += _section('bbh_hw', hw_params)
     overlay = tmp_path / 'overlay.yaml'
-    overlay.write_text(overlay_yaml)
+    overlay.write_text(text)
     bag = tmp_path / 'bag'
     graph = Graph(INSTALL, [BBH1, overlay], tmp_path / 'logs', domain_id)
-    waits = ['"/bbh/daq/sample=2"', '"/bbh/daq/command=2"']
-    if 'controller' in roles:
-        waits += ['"/bbh/hw/state=2"', '"/bbh/control/valve_command=2"']
-    waits += [f'"{w}"' for w in extra_waits]
     for role in roles:
         if role == 'recorder':
             graph.start('recorder', {'output_dir': str(bag), 'topics': topics_parameter()})
-        elif role == 'sim':
-            params = {'wait_for_subscribers': '[' + ','.join(waits) + ']',
-                      'startup_settle_s': '2.0'}
-            params.update(sim_params or {})
-            graph.start('sim', params)
-        elif role == 'hw':
-            graph.start('hw', hw_params or {})
         else:
             graph.start(role)
     return graph, bag

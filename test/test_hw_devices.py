@@ -1,0 +1,147 @@
+"""bbh_hw device back-ends and sensor faults through separate processes.
+
+* comedi back-end on a machine without a DAQ: configure fails with a clear error;
+* a broken potentiometer wire (the test plays the DAQ and the controller):
+  sensor fault latched, valves at null, cause on /bbh/hw/state and /diagnostics;
+* the Yost IMU driver against the 3-Space emulator on a pseudo-terminal, with
+  every link failure injected; counts appear in /diagnostics and the node survives.
+"""
+import math
+import time
+
+import numpy as np
+
+from conftest import BBH1
+from hw_harness import Probe, diag_values, start_graph, wait_for_log
+
+DOMAIN_COMEDI, DOMAIN_SENSOR, DOMAIN_IMU = 114, 112, 113
+
+
+def test_comedi_backend_without_a_daq_fails_configure_naming_what_is_missing(tmp_path):
+    import subprocess
+    from bbh_tools.graph import executable_path, node_environment
+    from conftest import INSTALL
+    overlay = tmp_path / 'comedi.yaml'
+    overlay.write_text('bbh_hw:\n  ros__parameters:\n    backend: comedi\n'
+                       '    comedi_device: /dev/comedi0\n')
+    r = subprocess.run([str(executable_path(INSTALL, 'hw')), '--ros-args', '--params-file',
+                        str(BBH1), '--params-file', str(overlay)],
+                       capture_output=True, text=True, env=node_environment(DOMAIN_COMEDI),
+                       timeout=60)
+    assert r.returncode == 3
+    err = r.stderr
+    assert 'configure failed' in err and '/dev/comedi0' in err
+    assert 'Traceback' not in err
+
+
+def test_broken_pot_wire_latches_a_sensor_fault(tmp_path):
+    from bbh_msgs.msg import DaqCommand, DaqSample, HwState
+    from bbh_tools import node_support as ns
+    from bbh_core.params import load_robot
+    robot = load_robot(BBH1)
+    pot_ch, p_ch = robot.daq.position_channels[0], robot.daq.pressure_channels[0]
+    graph, _ = start_graph(tmp_path, DOMAIN_SENSOR, '', roles=('hw',))
+    probe = Probe(DOMAIN_SENSOR)
+    probe.act_as_controller(['leg'], lambda k: [0.3])
+    answers, states = {}, {}
+    qos = ns.lockstep_qos()
+    probe.node.create_subscription(DaqCommand, ns.TOPIC_DAQ_COMMAND,
+                                   lambda m: answers.setdefault(m.period_index, m), qos)
+    probe.node.create_subscription(HwState, ns.TOPIC_HW_STATE,
+                                   lambda m: states.setdefault(m.period_index, m), qos)
+    pub = probe.node.create_publisher(DaqSample, ns.TOPIC_DAQ_SAMPLE, qos)
+    try:
+        with graph:
+            wait_for_log(graph, 'hw', 'active')
+            deadline = time.monotonic() + 60
+            while pub.get_subscription_count() < 1 or \
+                    probe.node.count_subscribers(ns.TOPIC_VALVE_COMMAND) < 1:
+                assert time.monotonic() < deadline
+                time.sleep(0.05)
+            time.sleep(1.0)
+            for k in range(120):
+                msg = DaqSample()
+                msg.header.stamp = ns.stamp_from_ns(k * 1_000_000)
+                msg.period_index = k
+                a = [0.0] * robot.daq.analog_in_channels
+                a[pot_ch] = 9.98 if k >= 60 else 0.5          # wire breaks: input to the rail
+                a[p_ch] = 2.8
+                msg.analog_in_v = a
+                msg.encoder_counts = [0] * robot.daq.encoder_channels
+                deadline = time.monotonic() + 10
+                pub.publish(msg)
+                resend = time.monotonic() + 0.5
+                while k not in answers:
+                    assert time.monotonic() < deadline, f'no answer for period {k}'
+                    if k == 0 and time.monotonic() > resend:
+                        pub.publish(msg)                    # start-up: until the chain answers
+                        resend = time.monotonic() + 0.5
+                    time.sleep(0.001)
+            assert graph.procs['hw'].poll() is None
+    finally:
+        probe.close()
+    volts = {k: m.analog_out_v[robot.daq.valve_channels[0]] for k, m in answers.items()}
+    assert all(volts[k] == 0.0 for k in range(60, 120))
+    assert sum(volts[k] > 2.9 for k in range(1, 60)) >= 55          # 0.3 drive = 3 V
+    assert 'potentiometer' in states[60].fault and 'broken wire' in states[60].fault
+    assert states[59].fault == ''
+
+
+def test_yost_imu_link_failures_survived_and_counted_in_diagnostics(tmp_path):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from sensor_msgs.msg import Imu
+    from bbh_core.imu import PtyYostServer, StaticBodySource, YostEmulator
+    server = PtyYostServer(YostEmulator(StaticBodySource(), seed=3), tmp_path / 'imu')
+    overlay = 'bbh_sim:\n  ros__parameters:\n    duration_s: 600.0\n'
+    graph, _ = start_graph(tmp_path, DOMAIN_IMU, overlay, roles=('hw', 'sim'),
+                           hw_params={'imu_backend': 'yost', 'imu_port': str(tmp_path / 'imu'),
+                                      'imu_rate_hz': 50.0},
+                           extra_waits=['/bbh/hw/state=1', '/bbh/control/valve_command=1'])
+    probe = Probe(DOMAIN_IMU)
+    probe.act_as_controller(['leg'], lambda k: [0.0])
+    seen = {'imu': [], 'diag': None}
+    probe.node.create_subscription(Imu, '/bbh/hw/imu', seen['imu'].append, 10)
+
+    def on_diag(msg):
+        seen['diag'] = diag_values(msg).get('bbh_hw: imu')
+    probe.node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 10)
+
+    def wait_diag(predicate, what):
+        deadline = time.monotonic() + 90
+        while not (seen['diag'] and predicate(seen['diag'])):
+            assert time.monotonic() < deadline, f'{what}: diagnostics {seen["diag"]}'
+            assert graph.procs['hw'].poll() is None, graph.log('hw')[-2000:]
+            time.sleep(0.02)
+        return seen['diag']
+
+    try:
+        with graph:
+            wait_for_log(graph, 'sim', 'graph connected')
+            wait_diag(lambda d: int(d['good_samples']) > 5, 'good samples')
+            imu = seen['imu'][-1]
+            sigma = math.radians(1.0)                     # Table 3.9: ±2 deg as 2 sigma
+            assert imu.orientation_covariance[0] == sigma ** 2
+            assert abs(imu.linear_acceleration.z - 9.80665) < 0.5
+            server.inject(b'\x00\xff\xfe#garbage')
+            wait_diag(lambda d: int(d['garbage']) >= 1, 'garbage')
+            server.truncate_next = True
+            wait_diag(lambda d: int(d['partial_lines']) >= 1, 'partial line')
+            server.silent = True
+            wait_diag(lambda d: int(d['timeouts']) >= 1, 'silent device')
+            server.silent = False
+            server.unplug()
+            d = wait_diag(lambda d: int(d['disconnects']) >= 1, 'unplug')
+            wait_diag(lambda d: d['_message'].startswith('disconnected'), 'disconnected')
+            n_before = len(seen['imu'])
+            server.replug()
+            d = wait_diag(lambda d: int(d['reconnects']) >= 1 and d['_message'] == 'connected'
+                          or d['_message'].startswith('connected;'), 'replug')
+            deadline = time.monotonic() + 30
+            while len(seen['imu']) <= n_before + 5:
+                assert time.monotonic() < deadline, 'no IMU messages after replug'
+                time.sleep(0.02)
+            assert graph.procs['hw'].poll() is None and graph.procs['sim'].poll() is None
+    finally:
+        probe.close()
+        server.close()
+    assert int(d['reconnects']) >= 1 and int(d['good_samples']) > 10
