@@ -10,6 +10,7 @@ import math
 import time
 
 import numpy as np
+import pytest
 
 from conftest import BBH1
 from hw_harness import Probe, diag_values, start_graph, wait_for_log
@@ -34,22 +35,56 @@ def test_comedi_backend_without_a_daq_fails_configure_naming_what_is_missing(tmp
     assert 'Traceback' not in err
 
 
-def test_broken_pot_wire_latches_a_sensor_fault(tmp_path):
+def _call(probe, srv_type, name, request, timeout_s=30.0):
+    client = probe.node.create_client(srv_type, name)
+    assert client.wait_for_service(timeout_sec=timeout_s), name
+    future = client.call_async(request)
+    deadline = time.monotonic() + timeout_s
+    while not future.done():
+        assert time.monotonic() < deadline, f'{name} did not answer'
+        time.sleep(0.005)
+    return future.result()
+
+
+def _transition(probe, transition_id):
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState
+    req = ChangeState.Request()
+    req.transition = Transition(id=transition_id)
+    return _call(probe, ChangeState, '/bbh_hw/change_state', req).success
+
+
+def test_hw_alone_lifecycle_zeroing_read_only_calibration_and_broken_pot_wire(tmp_path):
+    """The test plays the DAQ and the controller (drive 0.3 = 3 V) around one bbh_hw process.
+
+    k 0-19 active; 20-29 deactivated (valves at null); 30-59 active again, encoder
+    zeroed at k = 40 with its 24-bit counter wrapping at k = 45; k >= 60 the pot
+    wire breaks (input at the 10 V rail): sensor fault, valves at null.
+    """
+    from lifecycle_msgs.msg import Transition
+    from rcl_interfaces.msg import Parameter as ParamMsg, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    from sensor_msgs.msg import JointState
+    from std_srvs.srv import Trigger
     from bbh_msgs.msg import DaqCommand, DaqSample, HwState
     from bbh_tools import node_support as ns
     from bbh_core.params import load_robot
     robot = load_robot(BBH1)
     pot_ch, p_ch = robot.daq.position_channels[0], robot.daq.pressure_channels[0]
-    graph, _ = start_graph(tmp_path, DOMAIN_SENSOR, '', roles=('hw',))
+    graph, _ = start_graph(tmp_path, DOMAIN_SENSOR, '', roles=('hw',), hw_params={
+        'encoder_joint_names': '["hip"]', 'encoder_channels': '[2]',
+        'encoder_zero_pose_rad': '[0.5]'})
     probe = Probe(DOMAIN_SENSOR)
     probe.act_as_controller(['leg'], lambda k: [0.3])
-    answers, states = {}, {}
+    answers, states, joints = {}, {}, []
     qos = ns.lockstep_qos()
     probe.node.create_subscription(DaqCommand, ns.TOPIC_DAQ_COMMAND,
                                    lambda m: answers.setdefault(m.period_index, m), qos)
     probe.node.create_subscription(HwState, ns.TOPIC_HW_STATE,
                                    lambda m: states.setdefault(m.period_index, m), qos)
+    probe.node.create_subscription(JointState, '/bbh/hw/joint_encoders', joints.append, qos)
     pub = probe.node.create_publisher(DaqSample, ns.TOPIC_DAQ_SAMPLE, qos)
+    wrap = 1 << robot.daq.encoder_bits
     try:
         with graph:
             wait_for_log(graph, 'hw', 'active')
@@ -59,7 +94,20 @@ def test_broken_pot_wire_latches_a_sensor_fault(tmp_path):
                 assert time.monotonic() < deadline
                 time.sleep(0.05)
             time.sleep(1.0)
+            # calibration is read-only once configured
+            bad = ParamMsg(name='sensors.pot_volts_per_m', value=ParameterValue(
+                type=ParameterType.PARAMETER_DOUBLE, double_value=40.0))
+            res = _call(probe, SetParameters, '/bbh_hw/set_parameters',
+                        SetParameters.Request(parameters=[bad]))
+            assert not res.results[0].successful and 'read-only' in res.results[0].reason
+            zero = None
             for k in range(120):
+                if k == 20:
+                    assert _transition(probe, Transition.TRANSITION_DEACTIVATE)
+                if k == 30:
+                    assert _transition(probe, Transition.TRANSITION_ACTIVATE)
+                if k == 40:
+                    zero = _call(probe, Trigger, '/bbh_hw/zero_encoders', Trigger.Request())
                 msg = DaqSample()
                 msg.header.stamp = ns.stamp_from_ns(k * 1_000_000)
                 msg.period_index = k
@@ -67,7 +115,9 @@ def test_broken_pot_wire_latches_a_sensor_fault(tmp_path):
                 a[pot_ch] = 9.98 if k >= 60 else 0.5          # wire breaks: input to the rail
                 a[p_ch] = 2.8
                 msg.analog_in_v = a
-                msg.encoder_counts = [0] * robot.daq.encoder_channels
+                counts = [0] * robot.daq.encoder_channels
+                counts[2] = (wrap - 45 + 10 * k) % wrap       # +10 counts per period
+                msg.encoder_counts = counts
                 deadline = time.monotonic() + 10
                 pub.publish(msg)
                 resend = time.monotonic() + 0.5
@@ -77,14 +127,24 @@ def test_broken_pot_wire_latches_a_sensor_fault(tmp_path):
                         pub.publish(msg)                    # start-up: until the chain answers
                         resend = time.monotonic() + 0.5
                     time.sleep(0.001)
+            time.sleep(0.5)
             assert graph.procs['hw'].poll() is None
     finally:
         probe.close()
     volts = {k: m.analog_out_v[robot.daq.valve_channels[0]] for k, m in answers.items()}
-    assert all(volts[k] == 0.0 for k in range(60, 120))
-    assert sum(volts[k] > 2.9 for k in range(1, 60)) >= 55          # 0.3 drive = 3 V
+    assert sum(volts[k] > 2.9 for k in range(1, 20)) >= 17           # 0.3 drive = 3 V
+    assert all(volts[k] == 0.0 for k in range(20, 30))               # inactive: null
+    assert sum(volts[k] > 2.9 for k in range(31, 60)) >= 27
+    assert all(volts[k] == 0.0 for k in range(60, 120))              # sensor fault: null
     assert 'potentiometer' in states[60].fault and 'broken wire' in states[60].fault
     assert states[59].fault == ''
+    # encoder: zeroed to 0.5 rad at k = 40, then +10 counts (0.45 deg) per period
+    # straight through the 24-bit wrap at k = 45 (§3.1.3.2, Table 3.10)
+    assert zero.success
+    per_count = 2 * math.pi / robot.sensors.encoder_counts_per_rev
+    angles = np.array([j.position[0] for j in joints[-60:]])         # periods 60..119
+    assert np.allclose(np.diff(angles), 10 * per_count)
+    assert angles[-1] == pytest.approx(0.5 + (119 - 40) * 10 * per_count, abs=11 * per_count)
 
 
 def test_yost_imu_link_failures_survived_and_counted_in_diagnostics(tmp_path):

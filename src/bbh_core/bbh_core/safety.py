@@ -238,6 +238,7 @@ class JitterStats:
         self._n = 0
         self._last: float | None = None
         self.overruns = 0
+        self.missed_samples = 0
 
     def add_arrival(self, t_s: float) -> None:
         """Record one sample arrival at monotonic time ``t_s`` [s]."""
@@ -247,7 +248,12 @@ class JitterStats:
         self._last = t_s
 
     def add_overrun(self) -> None:
+        """A sample arrived before the previous one was answered."""
         self.overruns += 1
+
+    def add_missed(self, n: int) -> None:
+        """``n`` sample periods never arrived (gap in the period index)."""
+        self.missed_samples += n
 
     def periods_s(self) -> np.ndarray:
         return self._buf[:min(self._n, self._buf.size)].copy()
@@ -265,4 +271,5 @@ class JitterStats:
             'jitter_p99_s': float(np.percentile(jitter, 99)),
             'jitter_max_s': float(jitter.max()),
             'overruns': int(self.overruns),
+            'missed_samples': int(self.missed_samples),
         }

@@ -99,6 +99,7 @@ class HwNode(LifecycleNode):
         self.pending_k: int | None = None
         self.answer_age: int | None = None
         self.reported_fault: str | None = None
+        self.diag_block = -1
         self.pending_deadline = 0.0
         self.pending_stamp = None
         self.answered_k = -1
@@ -257,6 +258,8 @@ class HwNode(LifecycleNode):
             self._answer()                       # real-time mode: the command was late
         if k != self.last_sample_k:
             self.jitter.add_arrival(now)
+            if self.last_sample_k >= 0 and k > self.last_sample_k + 1:
+                self.jitter.add_missed(k - self.last_sample_k - 1)
         self.last_sample_k = k
         self.pending_k, self.pending_stamp = k, msg.header.stamp
         self.pending_deadline = now + self.values['answer_timeout_s']
@@ -267,7 +270,8 @@ class HwNode(LifecycleNode):
         if k % self.values['writer_check_periods'] == 0:
             self._check_single_writer(k)
         self._publish_state(msg.header.stamp, k, measured)
-        if k % self.periods_per_diag == 0:
+        if k // self.periods_per_diag != self.diag_block:     # 1 Hz sim time, gap-proof
+            self.diag_block = k // self.periods_per_diag
             self._publish_diagnostics(msg.header.stamp, k)
         if self.io.safety.fault is not None:
             self._answer()                       # latched: null at once
@@ -381,7 +385,8 @@ class HwNode(LifecycleNode):
             self.daq.write_analog_v(volts)
         except DaqIoError as exc:
             self.io.safety.latch(k, f'DAQ write failed: {exc}')
-        if k % self.periods_per_diag == 0:
+        if k // self.periods_per_diag != self.diag_block:
+            self.diag_block = k // self.periods_per_diag
             self._publish_diagnostics(stamp, k)
 
     # ------------------------------------------------------------------ safety services
