@@ -77,7 +77,13 @@ bbh_sim:
 
 bbh_hw:
   ros__parameters:
-    backend: sim
+    backend: sim                                  # sim = bbh_sim DAQ topics; comedi = Sensoray 526 (Table 3.10)
+    autostart: true                               # configure + activate at start-up
+    watchdog_periods: 3                           # valves to null after 3 control periods without a command
+    soft_limit_margin_m: 0.002                    # estimate: 1 mm inside the 1 mm end-stop buffers (§3.1.2.3)
+    dither_amplitude_fraction: 0.0                # §4.3.1 uses 0.1 at 120 Hz on BBH2; the BBH1 bench (§3.3) ran without
+    dither_frequency_hz: 120.0                    # §4.3.1
+    imu_backend: none                             # the body is clamped on the bench rig (§3.3)
 
 bbh_controller:
   ros__parameters:

@@ -20,6 +20,7 @@ setup(
     entry_points={
         'console_scripts': [
             'sim_node = bbh_sim.sim_node:main',
+            'yost_emulator = bbh_sim.yost_emulator:main',
         ],
     },
 )
