@@ -516,6 +516,10 @@ class HwNode(LifecycleNode):
         self.diag_pub.publish(arr)
 
 
+class ConfigureFailed(RuntimeError):
+    """The configure transition failed (device or library missing, bad calibration)."""
+
+
 def main(args=None) -> None:
     try:
         ns.require_localhost_discovery()
@@ -547,10 +551,6 @@ def main(args=None) -> None:
             node.destroy_node()
         rclpy.try_shutdown()
     sys.exit(code)
-
-
-class ConfigureFailed(RuntimeError):
-    """The configure transition failed (device or library missing, bad calibration)."""
 
 
 if __name__ == '__main__':
