@@ -28,6 +28,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
@@ -48,7 +49,8 @@ NODE_SPECS = [
     ParamSpec('watchdog_periods', 'int', 'command age that nulls the valves and latches a '
               'fault [control periods]', default=3, minimum=1),
     ParamSpec('answer_timeout_s', 'float', 'wall-clock wait for the command of a sample '
-              'before answering with the held command or null [s]', default=0.1,
+              'before answering with the held command or null (below the simulator\'s '
+              'command_timeout_s) [s]', default=0.25,
               minimum=0.0, exclusive_minimum=True),
     ParamSpec('soft_limit_margin_m', 'float', 'band inside each stroke end where drives '
               'further into the end are refused [m]', default=0.002, minimum=0.0),
@@ -536,7 +538,12 @@ def main(args=None) -> None:
             node.trigger_activate()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        executor.spin()
+        try:
+            executor.spin()
+        except RCLError:
+            if node.context.ok():
+                raise
+            # SIGINT shut the context down between two wait sets: a normal exit
     except ParamsError as exc:
         print(f'[bbh] error: {exc}', file=sys.stderr, flush=True)
         code = 2
@@ -547,7 +554,10 @@ def main(args=None) -> None:
         pass
     finally:
         if node is not None:
-            node._valves_to_null()
+            try:
+                node._valves_to_null()
+            except Exception:  # noqa: BLE001 - the context may already be shut down
+                pass
             node.destroy_node()
         rclpy.try_shutdown()
     sys.exit(code)
