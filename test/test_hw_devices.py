@@ -205,3 +205,29 @@ def test_yost_imu_link_failures_survived_and_counted_in_diagnostics(tmp_path):
         probe.close()
         server.close()
     assert int(d['reconnects']) >= 1 and int(d['good_samples']) > 10
+
+
+def test_sim_imu_backend_republishes_with_table_3_9_covariance(tmp_path):
+    from sensor_msgs.msg import Imu
+    graph, _ = start_graph(tmp_path, DOMAIN_IMU + 4, '', roles=('hw',),
+                           hw_params={'imu_backend': 'sim'})
+    probe = Probe(DOMAIN_IMU + 4)
+    got = []
+    probe.node.create_subscription(Imu, '/bbh/hw/imu', got.append, 10)
+    pub = probe.node.create_publisher(Imu, '/bbh/sim/imu', 10)
+    try:
+        with graph:
+            wait_for_log(graph, 'hw', 'active')
+            deadline = time.monotonic() + 60
+            while not got:
+                assert time.monotonic() < deadline, 'no /bbh/hw/imu'
+                msg = Imu()
+                msg.orientation.w = 1.0
+                msg.linear_acceleration.z = 9.8
+                pub.publish(msg)
+                time.sleep(0.1)
+    finally:
+        probe.close()
+    assert got[0].linear_acceleration.z == 9.8
+    assert got[0].orientation_covariance[0] == math.radians(1.0) ** 2
+    assert got[0].orientation_covariance[4] == math.radians(1.0) ** 2

@@ -64,8 +64,9 @@ NODE_SPECS = [
               'publisher every this many periods', default=50, minimum=1),
     ParamSpec('diagnostics_period_s', 'float', 'diagnostics interval in sim time [s]',
               default=1.0, minimum=0.0, exclusive_minimum=True),
-    ParamSpec('imu_backend', 'str', 'IMU: none, or yost = 3-Space over a serial port',
-              default='none', choices=('none', 'yost')),
+    ParamSpec('imu_backend', 'str', 'IMU: none; yost = 3-Space over a serial port; sim = '
+              'the simulator\'s /bbh/sim/imu topic', default='none',
+              choices=('none', 'yost', 'sim')),
     ParamSpec('imu_port', 'str', 'IMU serial device (yost)', default='/dev/ttyS0'),
     ParamSpec('imu_baudrate', 'int', 'IMU baud rate (Table 3.9: 1200-921600)',
               default=115200, minimum=1200, maximum=921600),
@@ -78,6 +79,7 @@ ENCODER_PARAMS = ('encoder_joint_names', 'encoder_channels', 'encoder_zero_pose_
 
 TOPIC_DIAGNOSTICS = '/diagnostics'
 TOPIC_IMU = '/bbh/hw/imu'
+TOPIC_SIM_IMU = '/bbh/sim/imu'
 TOPIC_ENCODERS = '/bbh/hw/joint_encoders'
 
 
@@ -126,6 +128,9 @@ class HwNode(LifecycleNode):
         self.estop_srv = self.create_service(Trigger, '~/estop', self._on_estop)
         self.reset_srv = self.create_service(Trigger, '~/reset', self._on_reset)
         self.zero_srv = self.create_service(Trigger, '~/zero_encoders', self._on_zero)
+        self.sim_imu_sub = None
+        if self.values['imu_backend'] == 'sim':
+            self.sim_imu_sub = self.create_subscription(Imu, TOPIC_SIM_IMU, self._on_sim_imu, 10)
         self.poll_timer = self.create_timer(0.005, self._poll, clock=self.steady)
         self.comedi_timer = None
         self.get_logger().info(f'backend {self.values["backend"]}, actuators {self.names}')
@@ -175,10 +180,12 @@ class HwNode(LifecycleNode):
                 self.get_logger().error(f'configure failed: {exc}')
                 self.configure_error = str(exc)
                 return TransitionCallbackReturn.FAILURE
+        from bbh_core.imu import ImuNoise
+        self.imu_noise = ImuNoise()
+        self.sim_imu_count = 0
         if v['imu_backend'] == 'yost':
-            from bbh_core.imu import ImuNoise, YostDriver
+            from bbh_core.imu import YostDriver
             self.imu_driver = YostDriver(v['imu_port'], v['imu_baudrate'], v['imu_timeout_s'])
-            self.imu_noise = ImuNoise()
         self.get_logger().info('configured')
         return TransitionCallbackReturn.SUCCESS
 
@@ -470,6 +477,18 @@ class HwNode(LifecycleNode):
                 self.imu_stop.wait(delay)
             else:
                 next_t = time.monotonic()
+
+    def _on_sim_imu(self, msg: Imu) -> None:
+        """Simulator IMU (already noisy at the Table 3.9 accuracy): republish with its covariance."""
+        if not self.active or self.io is None:
+            return
+        cov_o, cov_w, cov_a = self.imu_noise.covariances()
+        msg.orientation_covariance = cov_o
+        msg.angular_velocity_covariance = cov_w
+        msg.linear_acceleration_covariance = cov_a
+        msg.header.frame_id = msg.header.frame_id or 'imu'
+        self.sim_imu_count += 1
+        self.imu_pub.publish(msg)
 
     # ------------------------------------------------------------------ diagnostics
     def _publish_diagnostics(self, stamp, k: int) -> None:
