@@ -42,6 +42,12 @@ class GraphError(RuntimeError):
     """An executable is missing or a node exited with an error."""
 
 
+#: ROS node name of each role; ``-p`` overrides are node-qualified with it, because
+#: rcl gives a node's own params-file section precedence over a plain ``-p key:=value``.
+NODE_NAMES = {'sim': 'bbh_sim', 'hw': 'bbh_hw', 'controller': 'bbh_controller',
+              'estimator': 'bbh_estimator', 'recorder': 'bbh_recorder'}
+
+
 def executable_path(install_dir: pathlib.Path, role: str) -> pathlib.Path:
     """``install/<pkg>/lib/<pkg>/<exe>`` for a role, as ``ros2 run <pkg> <exe>`` finds it."""
     pkg, exe = EXECUTABLES[role]
@@ -75,12 +81,12 @@ class Graph:
 
     def start(self, role: str, extra_params: dict[str, str] | None = None,
               env: dict[str, str] | None = None) -> subprocess.Popen:
-        """Start one node: ``<exe> --ros-args --params-file F... -p k:=v``."""
+        """Start one node: ``<exe> --ros-args --params-file F... -p <node>:k:=v``."""
         cmd = [str(executable_path(self.install_dir, role)), '--ros-args']
         for f in self.params_files:
             cmd += ['--params-file', str(f)]
         for k, v in (extra_params or {}).items():
-            cmd += ['-p', f'{k}:={v}']
+            cmd += ['-p', f'{NODE_NAMES[role]}:{k}:={v}']
         self.log_dir.mkdir(parents=True, exist_ok=True)
         log = open(self.log_dir / f'{role}.log', 'w')
         proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
