@@ -114,13 +114,28 @@ class Graph:
             proc.send_signal(sig)
 
     def stop(self, timeout_s: float = 10.0) -> dict[str, int]:
-        """SIGINT every running node (the recorder closes its bag), then SIGKILL stragglers."""
+        """SIGINT every running node, then SIGKILL stragglers.
+
+        The recorder goes first, while the publishers are still alive to
+        deliver what is in flight; it drains its subscriptions and closes the
+        bag before the other nodes are stopped.
+        """
+        deadline = time.monotonic() + timeout_s
+        codes = {}
+        recorder = self.procs.get('recorder')
+        if recorder is not None and recorder.poll() is None:
+            recorder.send_signal(signal.SIGINT)
+            try:
+                codes['recorder'] = recorder.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                recorder.kill()
+                codes['recorder'] = recorder.wait()
         for proc in self.procs.values():
             if proc.poll() is None:
                 proc.send_signal(signal.SIGINT)
-        deadline = time.monotonic() + timeout_s
-        codes = {}
         for role, proc in self.procs.items():
+            if role in codes:
+                continue
             try:
                 codes[role] = proc.wait(timeout=max(0.1, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:

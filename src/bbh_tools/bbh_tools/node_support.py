@@ -118,12 +118,10 @@ def declare_robot(node):
     :returns: ``(RobotParams, robot_keys)``.
     :raises ParamsError: naming the offending key.
     """
-    from bbh_core.params import RobotParams, robot_specs
+    from bbh_core.params import RobotParams, resolve_robot_specs
 
-    values = declare_schema(node, robot_specs({}))
-    declared = set(values)
-    extra = [s for s in robot_specs(values) if s.name not in declared]
-    values.update(declare_schema(node, extra))
+    # the schema depends on values (rig, actuator and body names): declare in rounds
+    values = resolve_robot_specs(lambda specs: declare_schema(node, specs))
     return RobotParams.from_values(values, source='ros parameters'), set(values)
 
 

@@ -26,6 +26,7 @@ from __future__ import annotations
 import importlib
 import re
 import signal
+import time
 from types import FrameType
 from typing import Any, Callable
 
@@ -42,6 +43,8 @@ from bbh_tools.node_support import (LoopbackRequiredError, declare_schema, fatal
                                     require_localhost_discovery)
 
 NODE_NAME = 'bbh_recorder'
+DRAIN_QUIET_S = 0.3     # stop draining after this long without a message [s]
+DRAIN_MAX_S = 5.0       # never drain longer than this [s]
 SPIN_TIMEOUT_S = 0.02       # idle wake-up: bounds signal latency and the idle flush delay
 _TYPE_RE = re.compile(r'^[A-Za-z][A-Za-z0-9_]*/msg/[A-Za-z][A-Za-z0-9_]*$')
 
@@ -184,6 +187,15 @@ class RecorderNode(Node):
             while rclpy.ok() and not self._stop_requested:
                 executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
                 self._writer.flush_if_due()
+            # drain: write what DDS delivers after the stop request, until it goes quiet
+            deadline = time.monotonic() + DRAIN_MAX_S
+            count, quiet_since = self._writer.message_count, time.monotonic()
+            while rclpy.ok() and time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.02)
+                if self._writer.message_count != count:
+                    count, quiet_since = self._writer.message_count, time.monotonic()
+                elif time.monotonic() - quiet_since > DRAIN_QUIET_S:
+                    break
         finally:
             executor.remove_node(self)
             executor.shutdown()
