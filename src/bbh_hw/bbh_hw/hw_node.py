@@ -28,6 +28,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
@@ -48,7 +49,8 @@ NODE_SPECS = [
     ParamSpec('watchdog_periods', 'int', 'command age that nulls the valves and latches a '
               'fault [control periods]', default=3, minimum=1),
     ParamSpec('answer_timeout_s', 'float', 'wall-clock wait for the command of a sample '
-              'before answering with the held command or null [s]', default=0.1,
+              'before answering with the held command or null (below the simulator\'s '
+              'command_timeout_s) [s]', default=0.25,
               minimum=0.0, exclusive_minimum=True),
     ParamSpec('soft_limit_margin_m', 'float', 'band inside each stroke end where drives '
               'further into the end are refused [m]', default=0.002, minimum=0.0),
@@ -62,8 +64,9 @@ NODE_SPECS = [
               'publisher every this many periods', default=50, minimum=1),
     ParamSpec('diagnostics_period_s', 'float', 'diagnostics interval in sim time [s]',
               default=1.0, minimum=0.0, exclusive_minimum=True),
-    ParamSpec('imu_backend', 'str', 'IMU: none, or yost = 3-Space over a serial port',
-              default='none', choices=('none', 'yost')),
+    ParamSpec('imu_backend', 'str', 'IMU: none; yost = 3-Space over a serial port; sim = '
+              'the simulator\'s /bbh/sim/imu topic', default='none',
+              choices=('none', 'yost', 'sim')),
     ParamSpec('imu_port', 'str', 'IMU serial device (yost)', default='/dev/ttyS0'),
     ParamSpec('imu_baudrate', 'int', 'IMU baud rate (Table 3.9: 1200-921600)',
               default=115200, minimum=1200, maximum=921600),
@@ -76,6 +79,7 @@ ENCODER_PARAMS = ('encoder_joint_names', 'encoder_channels', 'encoder_zero_pose_
 
 TOPIC_DIAGNOSTICS = '/diagnostics'
 TOPIC_IMU = '/bbh/hw/imu'
+TOPIC_SIM_IMU = '/bbh/sim/imu'
 TOPIC_ENCODERS = '/bbh/hw/joint_encoders'
 
 
@@ -99,6 +103,7 @@ class HwNode(LifecycleNode):
         self.pending_k: int | None = None
         self.answer_age: int | None = None
         self.reported_fault: str | None = None
+        self.diag_block = -1
         self.pending_deadline = 0.0
         self.pending_stamp = None
         self.answered_k = -1
@@ -123,6 +128,9 @@ class HwNode(LifecycleNode):
         self.estop_srv = self.create_service(Trigger, '~/estop', self._on_estop)
         self.reset_srv = self.create_service(Trigger, '~/reset', self._on_reset)
         self.zero_srv = self.create_service(Trigger, '~/zero_encoders', self._on_zero)
+        self.sim_imu_sub = None
+        if self.values['imu_backend'] == 'sim':
+            self.sim_imu_sub = self.create_subscription(Imu, TOPIC_SIM_IMU, self._on_sim_imu, 10)
         self.poll_timer = self.create_timer(0.005, self._poll, clock=self.steady)
         self.comedi_timer = None
         self.get_logger().info(f'backend {self.values["backend"]}, actuators {self.names}')
@@ -172,10 +180,12 @@ class HwNode(LifecycleNode):
                 self.get_logger().error(f'configure failed: {exc}')
                 self.configure_error = str(exc)
                 return TransitionCallbackReturn.FAILURE
+        from bbh_core.imu import ImuNoise
+        self.imu_noise = ImuNoise()
+        self.sim_imu_count = 0
         if v['imu_backend'] == 'yost':
-            from bbh_core.imu import ImuNoise, YostDriver
+            from bbh_core.imu import YostDriver
             self.imu_driver = YostDriver(v['imu_port'], v['imu_baudrate'], v['imu_timeout_s'])
-            self.imu_noise = ImuNoise()
         self.get_logger().info('configured')
         return TransitionCallbackReturn.SUCCESS
 
@@ -257,6 +267,8 @@ class HwNode(LifecycleNode):
             self._answer()                       # real-time mode: the command was late
         if k != self.last_sample_k:
             self.jitter.add_arrival(now)
+            if self.last_sample_k >= 0 and k > self.last_sample_k + 1:
+                self.jitter.add_missed(k - self.last_sample_k - 1)
         self.last_sample_k = k
         self.pending_k, self.pending_stamp = k, msg.header.stamp
         self.pending_deadline = now + self.values['answer_timeout_s']
@@ -267,7 +279,8 @@ class HwNode(LifecycleNode):
         if k % self.values['writer_check_periods'] == 0:
             self._check_single_writer(k)
         self._publish_state(msg.header.stamp, k, measured)
-        if k % self.periods_per_diag == 0:
+        if k // self.periods_per_diag != self.diag_block:     # 1 Hz sim time, gap-proof
+            self.diag_block = k // self.periods_per_diag
             self._publish_diagnostics(msg.header.stamp, k)
         if self.io.safety.fault is not None:
             self._answer()                       # latched: null at once
@@ -381,7 +394,8 @@ class HwNode(LifecycleNode):
             self.daq.write_analog_v(volts)
         except DaqIoError as exc:
             self.io.safety.latch(k, f'DAQ write failed: {exc}')
-        if k % self.periods_per_diag == 0:
+        if k // self.periods_per_diag != self.diag_block:
+            self.diag_block = k // self.periods_per_diag
             self._publish_diagnostics(stamp, k)
 
     # ------------------------------------------------------------------ safety services
@@ -464,6 +478,18 @@ class HwNode(LifecycleNode):
             else:
                 next_t = time.monotonic()
 
+    def _on_sim_imu(self, msg: Imu) -> None:
+        """Simulator IMU (already noisy at the Table 3.9 accuracy): republish with its covariance."""
+        if not self.active or self.io is None:
+            return
+        cov_o, cov_w, cov_a = self.imu_noise.covariances()
+        msg.orientation_covariance = cov_o
+        msg.angular_velocity_covariance = cov_w
+        msg.linear_acceleration_covariance = cov_a
+        msg.header.frame_id = msg.header.frame_id or 'imu'
+        self.sim_imu_count += 1
+        self.imu_pub.publish(msg)
+
     # ------------------------------------------------------------------ diagnostics
     def _publish_diagnostics(self, stamp, k: int) -> None:
         if self.io is None:
@@ -511,6 +537,10 @@ class HwNode(LifecycleNode):
         self.diag_pub.publish(arr)
 
 
+class ConfigureFailed(RuntimeError):
+    """The configure transition failed (device or library missing, bad calibration)."""
+
+
 def main(args=None) -> None:
     try:
         ns.require_localhost_discovery()
@@ -525,7 +555,12 @@ def main(args=None) -> None:
             if node.trigger_configure() != TransitionCallbackReturn.SUCCESS:
                 raise ConfigureFailed(getattr(node, 'configure_error', 'configure failed'))
             node.trigger_activate()
-        ns.spin_node(node)
+        try:
+            ns.spin_node(node)
+        except RCLError:
+            if node.context.ok():
+                raise
+            # SIGINT shut the context down between two wait sets: a normal exit
     except ParamsError as exc:
         print(f'[bbh] error: {exc}', file=sys.stderr, flush=True)
         code = 2
@@ -536,14 +571,13 @@ def main(args=None) -> None:
         pass
     finally:
         if node is not None:
-            node._valves_to_null()
+            try:
+                node._valves_to_null()
+            except Exception:  # noqa: BLE001 - the context may already be shut down
+                pass
             node.destroy_node()
         rclpy.try_shutdown()
     sys.exit(code)
-
-
-class ConfigureFailed(RuntimeError):
-    """The configure transition failed (device or library missing, bad calibration)."""
 
 
 if __name__ == '__main__':

@@ -42,6 +42,12 @@ class GraphError(RuntimeError):
     """An executable is missing or a node exited with an error."""
 
 
+#: ROS node name of each role; ``-p`` overrides are node-qualified with it, because
+#: rcl gives a node's own params-file section precedence over a plain ``-p key:=value``.
+NODE_NAMES = {'sim': 'bbh_sim', 'hw': 'bbh_hw', 'controller': 'bbh_controller',
+              'estimator': 'bbh_estimator', 'recorder': 'bbh_recorder'}
+
+
 def executable_path(install_dir: pathlib.Path, role: str) -> pathlib.Path:
     """``install/<pkg>/lib/<pkg>/<exe>`` for a role, as ``ros2 run <pkg> <exe>`` finds it."""
     pkg, exe = EXECUTABLES[role]
@@ -75,12 +81,12 @@ class Graph:
 
     def start(self, role: str, extra_params: dict[str, str] | None = None,
               env: dict[str, str] | None = None) -> subprocess.Popen:
-        """Start one node: ``<exe> --ros-args --params-file F... -p k:=v``."""
+        """Start one node: ``<exe> --ros-args --params-file F... -p <node>:k:=v``."""
         cmd = [str(executable_path(self.install_dir, role)), '--ros-args']
         for f in self.params_files:
             cmd += ['--params-file', str(f)]
         for k, v in (extra_params or {}).items():
-            cmd += ['-p', f'{k}:={v}']
+            cmd += ['-p', f'{NODE_NAMES[role]}:{k}:={v}']
         self.log_dir.mkdir(parents=True, exist_ok=True)
         log = open(self.log_dir / f'{role}.log', 'w')
         proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
@@ -108,13 +114,28 @@ class Graph:
             proc.send_signal(sig)
 
     def stop(self, timeout_s: float = 10.0) -> dict[str, int]:
-        """SIGINT every running node (the recorder closes its bag), then SIGKILL stragglers."""
+        """SIGINT every running node, then SIGKILL stragglers.
+
+        The recorder goes first, while the publishers are still alive to
+        deliver what is in flight; it drains its subscriptions and closes the
+        bag before the other nodes are stopped.
+        """
+        deadline = time.monotonic() + timeout_s
+        codes = {}
+        recorder = self.procs.get('recorder')
+        if recorder is not None and recorder.poll() is None:
+            recorder.send_signal(signal.SIGINT)
+            try:
+                codes['recorder'] = recorder.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                recorder.kill()
+                codes['recorder'] = recorder.wait()
         for proc in self.procs.values():
             if proc.poll() is None:
                 proc.send_signal(signal.SIGINT)
-        deadline = time.monotonic() + timeout_s
-        codes = {}
         for role, proc in self.procs.items():
+            if role in codes:
+                continue
             try:
                 codes[role] = proc.wait(timeout=max(0.1, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
