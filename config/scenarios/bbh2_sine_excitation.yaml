@@ -20,7 +20,12 @@ overlay:
       input: hopper_state                     # issue 4: the controller reads the estimator
       controller: modal                       # §4.3.1: stand on the position hold first
       switch_schedule: ["2.0=sine_excitation"]  # start the sine at t = 2 s (sim time)
-      switchable_controllers: [pi_position]   # declares config/bbh2.yaml's pi_position/demand keys
+      switchable_controllers: [pi_position, modal, sine_excitation]   # declares the keys of config/bbh2.yaml and config/controllers_bbh2.yaml
+  bbh_hw:
+    ros__parameters:
+      encoder_joint_names: [left_ankle, right_ankle]   # §4.1: heel encoders (config/bbh2.yaml sensors.encoder_joints)
+      encoder_channels: [0, 1]                # config/bbh2.yaml daq.encoder_joint_channels
+      encoder_zero_pose_rad: [0.0, 0.0]       # §4.1: counters zeroed with the springs at natural length
   bbh_estimator:
     ros__parameters:
       estimator:

@@ -136,8 +136,10 @@ class ControllerNode(Node):
         if demand is not None:
             ref = JointState()
             ref.header.stamp = stamp
-            ref.name = self.names
-            ref.position = np.asarray(demand, dtype=float).tolist()
+            d = np.atleast_1d(np.asarray(demand, dtype=float))
+            # per-actuator demands, or the modal controllers' average-position demand (§4.3.1)
+            ref.name = self.names if d.size == len(self.names) else ['average_position']
+            ref.position = d.tolist()
             self.reference_pub.publish(ref)
 
     def _on_switch(self, request, response):

@@ -353,8 +353,11 @@ class HwNode(LifecycleNode):
         out.header.stamp = stamp
         out.period_index = k
         out.joints.header.stamp = stamp
-        out.joints.name = self.names
-        out.joints.position = measured.piston_position_m.tolist()
+        # actuator positions, then the heel encoder angles (the estimator reads both by name)
+        enc = self.encoder_values['encoder_joint_names']
+        out.joints.name = self.names + enc if enc else self.names
+        out.joints.position = measured.piston_position_m.tolist() + (
+            self.io.joint_angles_rad.tolist() if enc else [])
         for name, p in zip(self.names, measured.piston_pressure_pa.tolist()):
             fp = FluidPressure(fluid_pressure=p)
             fp.header.stamp = stamp

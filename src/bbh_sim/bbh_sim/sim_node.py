@@ -235,7 +235,7 @@ class SimNode(Node):
         sample.period_index = k
         sample.analog_in_v = _doubles(self.sensors.analog_inputs_v(truth.piston_position_m,
                                                                    truth.piston_pressure_pa))
-        sample.encoder_counts = array.array('I', self.sensors.encoder_counts().tobytes())
+        sample.encoder_counts = array.array('I', self.sensors.encoder_counts(truth).tobytes())
         self.sample_pub.publish(sample)
         t1 = time.perf_counter()
         # Off the critical path: hw and the controller work on the sample meanwhile.

@@ -183,6 +183,24 @@ def run_bench_graph(install_dir: pathlib.Path, params_file: pathlib.Path,
                      env_extra=env_extra, probe=probe)
 
 
+def _wait_sim(graph: Graph, timeout_s: float, poll_s: float = 0.2) -> int:
+    """Wait for the simulator; fail fast when another node exits with an error first."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            return graph.procs['sim'].wait(timeout=poll_s)
+        except subprocess.TimeoutExpired:
+            pass
+        dead = {r: p.poll() for r, p in graph.procs.items()
+                if r != 'sim' and p.poll() not in (None, 0)}
+        if dead:
+            raise GraphError(f'nodes failed before the simulator finished: {dead}\n' + '\n'.join(
+                f'--- {r}\n{graph.log(r)[-1500:]}' for r in dead))
+        if time.monotonic() > deadline:
+            raise GraphError(f'sim still running after {timeout_s} s; log:\n'
+                             f'{graph.log("sim")[-2000:]}')
+
+
 def run_graph(install_dir: pathlib.Path, params_files: list[pathlib.Path],
               run_dir: pathlib.Path, domain_id: int, nodes=START_ORDER, topics=BENCH_TOPICS,
               wait_for=BENCH_WAIT_FOR, overlay: str = '', storage_id: str = 'mcap',
@@ -228,7 +246,7 @@ def run_graph(install_dir: pathlib.Path, params_files: list[pathlib.Path],
                 graph.start(role)
         if probe is not None:
             probe(graph, 'started')
-        code = graph.wait('sim', sim_timeout_s)
+        code = _wait_sim(graph, sim_timeout_s)
         if probe is not None:
             probe(graph, 'sim_exiting')
         codes = graph.stop()
