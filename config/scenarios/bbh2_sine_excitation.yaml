@@ -15,12 +15,13 @@ overlay:
   bbh_sim:
     ros__parameters:
       duration_s: 7.0
+      settle_s: 1.5                           # extra spring/ground damping for 1.5 s: the robot stands still before the sine (§4.3.2)
   bbh_controller:
     ros__parameters:
       input: hopper_state                     # issue 4: the controller reads the estimator
       controller: modal                       # §4.3.1: stand on the position hold first
       switch_schedule: ["2.0=sine_excitation"]  # start the sine at t = 2 s (sim time)
-      switchable_controllers: [pi_position, modal, sine_excitation]   # declares the keys of config/bbh2.yaml and config/controllers_bbh2.yaml
+      switchable_controllers: [pi_position, self_excited]   # declares the keys of config/bbh2.yaml and config/controllers_bbh2.yaml
   bbh_hw:
     ros__parameters:
       encoder_joint_names: [left_ankle, right_ankle]   # §4.1: heel encoders (config/bbh2.yaml sensors.encoder_joints)

@@ -59,15 +59,54 @@ def parse_schedule(entries: Sequence[str]) -> list[tuple[float, str]]:
     return sorted(out)
 
 
+class SettleDamping:
+    """Extra spring and ground damping for the first ``settle_s`` of a run (sim time).
+
+    The robot starts with its springs at natural length a few mm above the
+    ground (``rig.initial_clearance_m``); with the thesis's almost undamped
+    spring (Table 5.2: C = 8 N s/m) the drop then rings at the 3 Hz bounce
+    mode for many seconds, while the experiments of §4.3.2 and §5.2.3 start
+    from the robot standing still.  As :func:`~bbh_core.robot_runs.settle_standing`,
+    the leg springs get 300 N s/m and the ground 100 N s/m while settling; the
+    configured values are restored at period ``round(settle_s / dt)``.
+    Plants without springs or ground (the BBH1 bench) are left alone.
+    """
+
+    SPRING_DAMPING_N_S_PER_M = 300.0
+    GROUND_DAMPING_N_S_PER_M = 100.0
+
+    def __init__(self, plant, settle_s: float, dt_s: float):
+        self.plant = plant
+        self.periods = int(round(settle_s / dt_s))
+        self.active = self.periods > 0 and hasattr(plant, 'springs') and hasattr(plant, 'ground')
+        self._saved = None
+
+    def before_period(self, k: int) -> None:
+        """Call before integrating period k (k restarts at 0 after a plant reset)."""
+        if not self.active:
+            return
+        from .robots import G_BY, G_BZ, SP_C
+        p = self.plant
+        if k == 0 and self._saved is None:
+            self._saved = p.springs[:, SP_C].copy(), p.ground[G_BY], p.ground[G_BZ]
+            p.springs[:, SP_C] = self.SPRING_DAMPING_N_S_PER_M
+            p.ground[G_BY] = p.ground[G_BZ] = self.GROUND_DAMPING_N_S_PER_M
+        elif k >= self.periods and self._saved is not None:
+            p.springs[:, SP_C], p.ground[G_BY], p.ground[G_BZ] = self._saved
+            self._saved = None
+
+
 def run_switched(robot: RobotParams, controller_values: Mapping[str, Any], initial: str,
                  schedule: Sequence[tuple[float, str]], duration_s: float,
-                 velocity_cutoff_hz: float = 50.0) -> ExperimentTrace:
+                 velocity_cutoff_hz: float = 50.0, settle_s: float = 0.0) -> ExperimentTrace:
     """Run ``initial`` then the scheduled controllers on a fresh plant for ``duration_s`` [s].
 
     ``controller_values`` are the flat controller-node keys (e.g.
-    ``self_excited.saturation_limit``) of every controller involved.
+    ``self_excited.saturation_limit``) of every controller involved;
+    ``settle_s`` as the simulator's (see :class:`SettleDamping`).
     """
     plant = make_plant(robot)
+    settle = SettleDamping(plant, settle_s, robot.control_period_s)
     sensors = SensorEmulator(robot)
     cal = Calibration(robot)
     names = [initial] + [n for _, n in schedule]
@@ -98,6 +137,7 @@ def run_switched(robot: RobotParams, controller_values: Mapping[str, Any], initi
             ls[k] = truth.spring_extension_m
         contact[k] = truth.in_contact
         body[k] = truth.body_pose[1]
+        settle.before_period(k)
         plant.step_period(cal.outputs_to_valve_volts(cal.drive_to_outputs_v(u)))
     return ExperimentTrace(t, drive, pos, ls, contact, body)
 

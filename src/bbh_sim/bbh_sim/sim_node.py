@@ -52,6 +52,7 @@ from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
 from bbh_core.daq import Calibration, SensorEmulator
+from bbh_core.experiments import SettleDamping
 from bbh_core.params import ParamSpec, ParamsError, validate
 from bbh_core.plant import PlantDivergedError, make_plant
 from bbh_msgs.msg import BodyTruth, DaqCommand, DaqSample, PlantState
@@ -71,6 +72,9 @@ NODE_SPECS = [
               default=[f'{ns.TOPIC_DAQ_SAMPLE}=1']),
     ParamSpec('startup_settle_s', 'float', 'wall-clock pause after the graph connected [s]',
               default=0.5, minimum=0.0),
+    ParamSpec('settle_s', 'float', 'sim time at the start (and after a reset) with extra spring '
+              'and ground damping so the dropped robot comes to rest [s] (bbh_core.experiments.'
+              'SettleDamping); 0 = none', default=0.0, minimum=0.0),
     ParamSpec('publish_ground_truth', 'bool',
               'publish bbh_msgs/PlantState (and BodyTruth where the plant has it) every period',
               default=True),
@@ -125,6 +129,7 @@ class SimNode(Node):
             self.plant = make_plant(self.robot)
         except ValueError as exc:
             raise ParamsError('robot.rig', str(exc)) from None
+        self.settle = SettleDamping(self.plant, values['settle_s'], dt)
         self.sensors = SensorEmulator(self.robot)
         self.calibration = Calibration(self.robot)
         self.dt_ns = int(round(dt * 1e9))
@@ -333,6 +338,7 @@ class SimNode(Node):
                 self._pace(k)
         if cmd is not None:
             self.held_valve_volts = self.calibration.outputs_to_valve_volts(cmd.analog_out_v)
+        self.settle.before_period(k)
         t0 = time.perf_counter()
         self.plant.step_period(self.held_valve_volts)
         self.timing['integrate_s'] += time.perf_counter() - t0

@@ -17,6 +17,10 @@ from bbh_core.analysis.hopping import analyse_hopping
 
 TOPIC_HOPPER = '/bbh/estimation/hopper_state'
 TOPIC_BODY = '/bbh/sim/body_truth'
+MIN_CYCLE_AMPLITUDE_M = 1.5e-3
+"""Smallest l_s half peak-to-peak counted as a cycle [m]: the full BBH2 model carries a
+~38 Hz ripple of about 1 mm half peak-to-peak (valve backlash / oil compressibility hunting of
+the position loop) on top of the hopping-frequency motion; it must not count as hops."""
 
 
 @dataclass
@@ -73,7 +77,8 @@ def _finite(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
-def hopping_metrics(series: HoppingSeries, start_s: float) -> dict[str, Any]:
+def hopping_metrics(series: HoppingSeries, start_s: float,
+                    min_cycle_amplitude_m: float = MIN_CYCLE_AMPLITUDE_M) -> dict[str, Any]:
     """Metrics of the window ``t >= start_s``: estimator-based, truth-based and their agreement.
 
     Keys: ``hop_frequency_hz``, ``spring_displacement_amplitude_m``,
@@ -84,12 +89,13 @@ def hopping_metrics(series: HoppingSeries, start_s: float) -> dict[str, Any]:
     """
     keep = series.time_s >= start_s - 1e-9
     t = series.time_s[keep]
-    est = analyse_hopping(t, series.spring_displacement_m[keep], settle_s=0.0).to_dict()
+    kw = {'settle_s': 0.0, 'min_amplitude_m': min_cycle_amplitude_m}
+    est = analyse_hopping(t, series.spring_displacement_m[keep], **kw).to_dict()
     out: dict[str, Any] = dict(est)
     truth = series.truth_spring_extension_m[keep]
     rows = np.all(np.isfinite(truth), axis=1)
     if np.count_nonzero(rows) >= 10:
-        tm = analyse_hopping(t[rows], truth[rows], settle_s=0.0).to_dict()
+        tm = analyse_hopping(t[rows], truth[rows], **kw).to_dict()
         out['truth'] = {k: tm[k] for k in ('hop_frequency_hz', 'spring_displacement_amplitude_m',
                                           'lift_off_fraction')}
         err = series.spring_displacement_m[keep][rows] - truth[rows]

@@ -106,14 +106,18 @@ def _in_process_point(args) -> dict:
     from bbh_core.analysis.hopping import analyse_hopping
     from bbh_core.experiments import parse_schedule, run_switched
     from bbh_core.params import RobotParams, is_robot_key
+
+    from .scenario_analysis import MIN_CYCLE_AMPLITUDE_M
     sc = scenarios.load(root, sc_name)
     sim = sc.node_values('bbh_sim', value)
     robot = RobotParams.from_values({k: v for k, v in sim.items() if is_robot_key(k)})
     ctrl = sc.node_values('bbh_controller', value)
     tr = run_switched(robot, ctrl, ctrl['controller'], parse_schedule(ctrl.get('switch_schedule', [])),
-                      sc.duration_s, float(ctrl.get('velocity_cutoff_hz', 50.0)))
+                      sc.duration_s, float(ctrl.get('velocity_cutoff_hz', 50.0)),
+                      settle_s=float(sim.get('settle_s', 0.0)))
     keep = tr.time_s >= sc.analysis_start_s - 1e-9
-    m = analyse_hopping(tr.time_s[keep], tr.spring_extension_m[keep], settle_s=0.0).to_dict()
+    m = analyse_hopping(tr.time_s[keep], tr.spring_extension_m[keep], settle_s=0.0,
+                        min_amplitude_m=MIN_CYCLE_AMPLITUDE_M).to_dict()
     return {'value': value, 'label': _label(sc, value), **m}
 
 

@@ -1,0 +1,134 @@
+"""The BBH2 scenarios of config/scenarios through the graph as separate processes; checks on the bags.
+
+Each run is the scenario file itself (``./bbh run <name>``) with a shorter
+simulated time: sim -> hw -> estimator -> controller (on the estimator's
+HopperState) -> hw -> sim in lock-step, recorded by the recorder node.  The
+runs are deterministic (lock-step on sim time), so the physics checks below
+do not depend on the machine's speed.
+"""
+import math
+
+import numpy as np
+import pytest
+
+from conftest import INSTALL, REPO
+
+DOMAIN_SELF_EXCITED, DOMAIN_SINE = 160, 161
+SELF_EXCITED_S = (0.0, 0.01, 0.03)        # §5.2.3: S = 0 (Fig 5.17), 0.01 and 0.03 (Fig 5.16)
+SINE_HZ = (1.0, 3.0)                      # §4.3.2: 1 Hz (Fig 4.13) and 3 Hz (Fig 4.15)
+DURATION_S = 6.0                          # 2 s standing, then 4 s of the experiment
+
+
+def _run(name, values, domain, tmp_path_factory):
+    from bbh_tools import scenarios
+    from bbh_tools.scenario_analysis import hopping_metrics, hopping_series
+    from bbh_tools.scenario_runner import run_graph_point
+    sc = scenarios.load(REPO, name)
+    sc.overlay['bbh_sim']['ros__parameters']['duration_s'] = DURATION_S
+    out = {}
+    for v in values:
+        run_dir = tmp_path_factory.mktemp(f'{name}_{v:g}')
+        bag = run_graph_point(sc, v, run_dir, domain, install=INSTALL)
+        series = hopping_series(bag)
+        out[v] = {'bag': bag, 'series': series, 'log': (run_dir / 'logs' / 'sim.log').read_text(),
+                  'metrics': hopping_metrics(series, sc.analysis_start_s)}
+    return sc, out
+
+
+@pytest.fixture(scope='module')
+def self_excited(tmp_path_factory):
+    return _run('bbh2_self_excited', SELF_EXCITED_S, DOMAIN_SELF_EXCITED, tmp_path_factory)
+
+
+@pytest.fixture(scope='module')
+def sine(tmp_path_factory):
+    return _run('bbh2_sine_excitation', SINE_HZ, DOMAIN_SINE, tmp_path_factory)
+
+
+def _check_lockstep_chain(run):
+    """One HopperState and one valve command per period; the simulator missed none."""
+    from bbh_tools.bag import read_recording
+    assert 'missed commands 0' in run['log'], run['log'][-1500:]
+    data = read_recording(run['bag'], topics=['/bbh/estimation/hopper_state',
+                                              '/bbh/control/valve_command'])
+    n = int(round(DURATION_S / 1e-3))
+    for topic in data:
+        per = {}
+        for _, m in data[topic]:
+            per.setdefault(int(m.period_index), []).append(m)
+        first = max(min(per), 1)          # the start-up handshake may repeat period 0
+        assert first < 100, topic
+        assert sorted(k for k in per if k >= first) == list(range(first, n)), topic
+        assert all(len(per[k]) == 1 for k in range(first, n)), topic
+
+
+def _check_estimator(run):
+    """The estimator's l_s (heel encoders, eqs 4-1..4-4) is the simulator's spring extension.
+
+    The encoder resolves 2 pi / 8000 rad (§3.1.3.2), about 0.06 mm of l_s at the 75 mm arm.
+    """
+    s = run['series']
+    ok = np.all(np.isfinite(s.truth_spring_extension_m), axis=1)
+    assert np.count_nonzero(ok) > 0.95 * len(ok)
+    err = s.spring_displacement_m[ok] - s.truth_spring_extension_m[ok]
+    assert np.sqrt(np.mean(err ** 2)) < 0.1e-3
+    assert np.max(np.abs(err)) < 0.5e-3
+
+
+def test_self_excited_bags_are_lockstep_and_estimated(self_excited):
+    _, runs = self_excited
+    for v, run in runs.items():
+        _check_lockstep_chain(run)
+        _check_estimator(run)
+
+
+def test_self_excited_hopping_rises_with_saturation(self_excited):
+    """§5.2.3: l_s amplitude rises with S, the hop frequency falls; S = 0 keeps oscillating.
+
+    Measured (6 s runs, metrics from 3.5 s): S = 0: 3.1 mm, S = 0.01: 8.2 mm at 3.0 Hz, no
+    lift-off; S = 0.03: 22 mm at 2.2 Hz, lift-off every cycle, feet in the air 44% of the
+    time.  The thesis hopped at S = 0.01 (2.25 Hz); the full model lifts off only from about
+    S = 0.02 (see ./bbh run bbh2_lift_off_threshold).
+    """
+    sc, runs = self_excited
+    m = {v: runs[v]['metrics'] for v in SELF_EXCITED_S}
+    amp = [m[v]['spring_displacement_amplitude_m'] for v in SELF_EXCITED_S]
+    print({v: (m[v]['hop_frequency_hz'], m[v]['spring_displacement_amplitude_m'],
+               m[v]['lift_off_fraction'], m[v]['flight_fraction_truth']) for v in m})
+    assert all(b > 1.5 * a for a, b in zip(amp[:-1], amp[1:]))
+    assert m[0.03]['hop_frequency_hz'] < m[0.01]['hop_frequency_hz']
+    # S = 0: no hopping drive at all, still an oscillation of l_s at the end
+    s0 = runs[0.0]['series']
+    late = s0.time_s >= DURATION_S - 1.0
+    assert np.ptp(s0.spring_displacement_m[late, 0]) > 2e-3
+    assert m[0.0]['lift_off_fraction'] == 0.0 and m[0.01]['lift_off_fraction'] == 0.0
+    # S = 0.03 hops: the foot leaves the ground every cycle (sim truth and l_s agree)
+    assert m[0.03]['lift_off_fraction'] >= 0.8
+    assert m[0.03]['flight_fraction_truth'] > 0.2
+
+
+def test_sine_bags_are_lockstep_and_estimated(sine):
+    _, runs = sine
+    for run in runs.values():
+        _check_lockstep_chain(run)
+        _check_estimator(run)
+
+
+def test_sine_excitation_lifts_off_at_the_3_hz_resonance(sine):
+    """§4.3.2: 2 mm at the 3 Hz resonance lifts the feet off every cycle (Fig 4.15); at 1 Hz
+    the thesis saw no lift-off (Fig 4.13).
+
+    Measured (6 s runs): 3 Hz lifts off in 7 of 8 l_s cycles, feet in the air 27% of the time,
+    l_s at 3.08 Hz.  1 Hz does NOT stay down on the full model: the 1 Hz sine through the
+    modal loop drives l_s at the 3 Hz bounce mode (3.0 Hz, 12 mm amplitude) and 3 of 8 cycles
+    touch l_s = 0 (feet in the air 6% of the time), so only the ordering is asserted for 1 Hz.
+    """
+    _, runs = sine
+    m1, m3 = runs[1.0]['metrics'], runs[3.0]['metrics']
+    print('1 Hz', m1['lift_off_fraction'], m1['flight_fraction_truth'], m1['hop_frequency_hz'],
+          '3 Hz', m3['lift_off_fraction'], m3['flight_fraction_truth'], m3['hop_frequency_hz'])
+    assert m3['lift_off_fraction'] >= 0.8
+    assert math.isclose(m3['hop_frequency_hz'], 3.0, rel_tol=0.1)
+    assert m3['flight_fraction_truth'] > 0.15
+    assert m3['lift_off_fraction'] > m1['lift_off_fraction']
+    assert m3['flight_fraction_truth'] > 3.0 * m1['flight_fraction_truth']
