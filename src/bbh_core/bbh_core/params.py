@@ -256,8 +256,11 @@ def robot_specs(values: Mapping[str, Any]) -> list[ParamSpec]:
         _f('rig.gravity_m_s2', 'gravitational acceleration [m/s^2]', 0.0, exclusive=False),
     ]
     rig = values.get('robot.rig')
-    if any(values.get(f'actuators.{n}.has_accumulator') is True
-           for n in _names(values, 'actuators.names')):
+    # The bench schema must resolve in two declaration rounds (robot.rig and
+    # actuators.names known after the first), so the bench always has its
+    # accumulator; a full robot lists it only where an actuator has one.
+    if rig == 'bench_leg' or any(values.get(f'actuators.{n}.has_accumulator') is True
+                                 for n in _names(values, 'actuators.names')):
         specs += [
             _f('accumulator.precharge_pressure_pa', 'gas pre-charge pressure P_0 [Pa] (Table 3.11)',
                0.0),

@@ -200,3 +200,11 @@ def test_schema_resolves_in_declaration_rounds_like_a_ros_node(fixture, request)
     assert set(values) <= set(resolved)
     RobotParams.from_values(resolved)
     assert len(rounds) <= 5
+
+
+def test_bench_schema_resolves_in_two_rounds(bbh1_values):
+    """bbh_tools.node_support.declare_robot declares robot_specs({}) then robot_specs(values)."""
+    from bbh_core.params import robot_specs
+    first = {s.name: bbh1_values[s.name] for s in robot_specs({}) if s.name in bbh1_values}
+    second = {s.name: bbh1_values[s.name] for s in robot_specs(first) if s.name in bbh1_values}
+    RobotParams.from_values({**first, **second})
