@@ -25,8 +25,8 @@ def _robot(values, **changes):
 def test_energy_is_conserved_without_dissipation(bbh2_values):
     """Dropped onto the ground, valves closed, every damper and friction off: drift < 0.5%.
 
-    Measured at 100 us steps: 3.0 mJ worst drift against 2.2 J of peak kinetic energy over 5 s
-    (0.14%); at the configured 200 us, 15 mJ (0.7%), converging at second order.
+    Measured at 125 us steps: 2.4 mJ worst drift against 2.2 J of peak kinetic energy over 5 s
+    (0.11%); at the configured 250 us, 20 mJ (0.9%), falling about 8x per halving.
     """
     values = dict(bbh2_values)
     for s in ('left_spring', 'right_spring'):
@@ -35,7 +35,7 @@ def test_energy_is_conserved_without_dissipation(bbh2_values):
     values.update({'ground.normal_damping_n_s_per_m': 0.0,
                    'ground.tangential_damping_n_s_per_m': 0.0,
                    'cylinder.coulomb_friction_n': 0.0, 'cylinder.end_stop_damping_n_s_per_m': 0.0,
-                   'timing.integration_substeps': 10})
+                   'timing.integration_substeps': 8})
     plant = make_plant(RobotParams.from_values(values))
     e0 = plant.snapshot().energy_j
     totals, kinetic, spring, oil, ground = [], [], [], [], []
@@ -115,7 +115,7 @@ def _hand_calculation(bbh2, eps_m, hip_angle_rad):
 
 
 def test_static_equilibrium_matches_hand_calculation(bbh2, bbh2_standing):
-    """Measured: spring 12.83 mm, P_c 111.6 bar; hand calculation agrees to < 0.1%."""
+    """Measured: spring 12.876 mm, P_c 111.56 bar; the hand calculation agrees to 1e-6."""
     snap = bbh2_standing.snapshot()
     assert np.all(np.abs(snap.body_velocity) < 1e-3)            # at rest
     assert snap.contact_force_n[:, 1] == pytest.approx(
@@ -151,8 +151,8 @@ def test_sinusoid_excitation_lifts_off_at_resonance_only(bbh2, bbh2_standing):
     """§4.3.2, Figs 4.13-4.15: 2 mm sinusoid on the average leg position.
 
     Measured: 1 Hz never lifts off; 2 Hz shows the 1 Hz beat of the 2 Hz drive with the
-    3 Hz natural mode (spring minimum 5.0 mm against 9.8 mm at 1 Hz) but no lift-off;
-    3 Hz lifts off in 11 of 12 cycles.
+    3 Hz natural mode (spring minimum 5.0 mm against 9.7 mm at 1 Hz; static 12.9 mm) but
+    no lift-off, unlike Fig 4.14; 3 Hz lifts off in 11 of 12 cycles.
     """
     off1, tr1 = _lift_off_per_cycle(bbh2, bbh2_standing, 1.0, 3)
     assert off1.sum() == 0 and tr1.spring_extension_m.min() > 0.0
@@ -195,7 +195,7 @@ def test_dither_reduces_the_valve_hysteresis_tracking_error(bbh2, bbh2_standing)
 def test_halving_the_step_changes_a_hopping_trajectory_less_than_half_a_percent(bbh2_values):
     """2 s of open-loop 3 Hz valve drive on the legs (hip valve closed): the feet leave the ground.
 
-    Measured: 0.03% (4 vs 8 sub-steps).  Closed-loop runs are not used here because the
+    Measured: 0.031% (4 vs 8 sub-steps).  Closed-loop runs are not used here because the
     backlash and stick-slip make them sensitive to round-off (see the report).
     """
     def run(substeps):
