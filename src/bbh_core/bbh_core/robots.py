@@ -628,7 +628,7 @@ class RobotPlant:
         m, h = self.tree.mass_matrix(self.robot.rig.gravity_m_s2)
         rhs = -h
         for s in range(self.springs.shape[0]):
-            rhs = rhs + self._element_force(self.springs[s, SP_BA:SP_BY + 1], q, 'spring', s)
+            rhs = rhs + self._spring_generalised_force(s)
         cols = []
         nbase = self._joint_slice.start
         pinned = self.ground[G_PINNED] > 0.5
@@ -652,11 +652,12 @@ class RobotPlant:
         u = (p2 - p1) / np.linalg.norm(p2 - p1)
         return u @ (j2 - j1)
 
-    def _element_force(self, row, q, kind, s) -> np.ndarray:
+    def _spring_generalised_force(self, s: int) -> np.ndarray:
+        """Generalised force (n,) of leg spring ``s`` at rest, after tree.update()."""
+        row = self.springs[s, SP_BA:SP_BY + 1]
         p1, _, _ = self.tree.point(int(row[0]), row[1:3])
         p2, _, _ = self.tree.point(int(row[3]), row[4:6])
-        length = float(np.linalg.norm(p2 - p1))
-        f = _spring_force(self.springs[s], length, 0.0)
+        f = _spring_force(self.springs[s], float(np.linalg.norm(p2 - p1)), 0.0)
         return f * self._element_jacobian(row)
 
     def reset(self) -> None:
