@@ -262,11 +262,14 @@ def robot_specs(values: Mapping[str, Any]) -> list[ParamSpec]:
     if rig == 'bench_leg' or any(values.get(f'actuators.{n}.has_accumulator') is True
                                  for n in _names(values, 'actuators.names')):
         specs += [
-            _f('accumulator.precharge_pressure_pa', 'gas pre-charge pressure P_0 [Pa] (Table 3.11)',
-               0.0),
-                _f('accumulator.initial_gas_volume_m3', 'initial gas volume V_0 [m^3] (Table 3.11)', 0.0),
-                _f('accumulator.mean_working_pressure_pa', 'mean working pressure P_m [Pa] (eq 3-9)', 0.0),
-                _f('accumulator.adiabatic_index', 'adiabatic index n [-] (eq 3-8)', 1.0, exclusive=False),
+            _f('accumulator.precharge_pressure_pa',
+               'gas pre-charge pressure P_0 [Pa] (Table 3.11)', 0.0),
+            _f('accumulator.initial_gas_volume_m3',
+               'initial gas volume V_0 [m^3] (Table 3.11)', 0.0),
+            _f('accumulator.mean_working_pressure_pa',
+               'mean working pressure P_m [Pa] (eq 3-9)', 0.0),
+            _f('accumulator.adiabatic_index', 'adiabatic index n [-] (eq 3-8)', 1.0,
+               exclusive=False),
         ]
     if rig in ROBOT_RIGS:
         specs += mechanism_specs(values)
@@ -742,7 +745,8 @@ def _mechanism_from_values(v: Mapping[str, Any], actuator_names) -> MechanismPar
     for c in ch:
         if c >= v['daq.encoder_channels']:
             raise ParamsError('daq.encoder_joint_channels', f'channel {c} >= daq.encoder_channels')
-    ground = GroundParams(v['ground.normal_stiffness_n_per_m'], v['ground.normal_damping_n_s_per_m'],
+    ground = GroundParams(v['ground.normal_stiffness_n_per_m'],
+                          v['ground.normal_damping_n_s_per_m'],
                           v['ground.tangential_stiffness_n_per_m'],
                           v['ground.tangential_damping_n_s_per_m'],
                           v['ground.friction_coefficient'])

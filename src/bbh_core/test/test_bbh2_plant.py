@@ -110,7 +110,8 @@ def _hand_calculation(bbh2, eps_m, hip_angle_rad):
             + cross(cs - b, -m_shank * g * up) + cross(f - b, tension))
     force = -rest / cross(c - b, u_dc)
     act = bbh2.actuators[0]
-    pressure = (force + bbh2.supply_pressure_pa * act.annulus_area_m2) / act.piston_area_m2  # eq 4-5
+    pressure = (force + bbh2.supply_pressure_pa * act.annulus_area_m2) \
+        / act.piston_area_m2                                                       # eq 4-5
     return np.linalg.norm(gpt - f) - l0, pressure
 
 
@@ -252,7 +253,8 @@ def test_oil_compressibility_keeps_an_oscillation_going(bbh2_values):
         result[scale] = np.array(body), np.array(piston)
     body, piston = result[1.0]
     rigid_body, rigid_piston = result[30.0]
-    print('body ptp per s [mm]: nominal', np.round(1e3 * body, 2), 'rigid', np.round(1e3 * rigid_body, 2))
+    print('body ptp per s [mm]: nominal', np.round(1e3 * body, 2),
+          'rigid', np.round(1e3 * rigid_body, 2))
     assert np.all(piston[8:] > 0.3e-3) and np.all(body[8:] > 2.0e-3)   # kept going
     assert np.all(np.diff(rigid_body) < 0.0)                           # dies away
     assert rigid_body[-1] < 0.03 * rigid_body[0] and np.all(rigid_piston[8:] < 0.01e-3)

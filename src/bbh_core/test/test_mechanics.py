@@ -1,4 +1,4 @@
-"""Planar multibody kernel against analytical mechanics and the thesis leg kinematics (eqs 4-1..4-4)."""
+"""Planar multibody kernel against analytical mechanics and the leg kinematics of eqs 4-1..4-4."""
 import math
 
 import numpy as np
@@ -32,8 +32,10 @@ def _lagrangian_terms(tree, q, qd, g, eps=1e-6):
     for i in range(n):
         dq = np.zeros(n)
         dq[i] = eps
-        dt_dq[i] = (tree.kinetic_energy_j(q + dq, qd) - tree.kinetic_energy_j(q - dq, qd)) / (2 * eps)
-        dv_dq[i] = (tree.potential_energy_j(q + dq, g) - tree.potential_energy_j(q - dq, g)) / (2 * eps)
+        dt_dq[i] = (tree.kinetic_energy_j(q + dq, qd)
+                    - tree.kinetic_energy_j(q - dq, qd)) / (2 * eps)
+        dv_dq[i] = (tree.potential_energy_j(q + dq, g)
+                    - tree.potential_energy_j(q - dq, g)) / (2 * eps)
     return m0, mdot_qd - dt_dq + dv_dq
 
 
@@ -92,8 +94,8 @@ def test_spring_extension_matches_the_thesis_kinematic_transformation(bbh2, eps_
     snap = plant.snapshot()
     assert snap.piston_position_m[0] == pytest.approx(eps_m, abs=1e-12)
     assert snap.heel_angle_rad[0] == alpha_rad
-    assert snap.spring_extension_m[0] == pytest.approx(_thesis_spring_displacement(eps_m, alpha_rad),
-                                                       abs=1e-9)
+    expected = _thesis_spring_displacement(eps_m, alpha_rad)
+    assert snap.spring_extension_m[0] == pytest.approx(expected, abs=1e-9)
 
 
 def test_bbh2_geometry_and_mass_match_the_thesis(bbh2):
