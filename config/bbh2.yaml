@@ -14,7 +14,7 @@
       rig: vertical                               # Fig 4.3: body constrained to vertical motion (planar, fixed_body, pinned_foot also valid)
     timing:
       control_period_s: 0.001                     # Table 3.10: 1 kHz sampling
-      integration_substeps: 4                     # estimate: RK4 at 250 us (stable: fastest modes ~1800 rad/s toe-ground, 940 rad/s spool); halving it changes a 2 s hopping run by 0.03% RMS (test_bbh2_plant)
+      integration_substeps: 4                     # estimate: RK4 at 250 us (stable: fastest modes ~1800 rad/s toe-ground, 940 rad/s spool); halving it changes a 2 s hopping run by < 0.05% RMS (replayed valve drive, test_bbh2_plant)
     hydraulics:
       supply_pressure_pa: 160.0e+5                # Paper 3 Table 3
       return_pressure_pa: 0.0                     # Paper 3 Table 3

@@ -686,8 +686,9 @@ class RobotPlant:
     def step_period(self, drive_volts: np.ndarray) -> None:
         """Integrate one control period with the given held motor-controller voltages [V].
 
-        :raises PlantDivergedError: on NaN, a non-positive-definite mass matrix
-            or runaway speeds/pressures (state restored to before the step).
+        :raises PlantDivergedError: on NaN, a non-positive-definite mass matrix,
+            runaway speeds/pressures or a fall (hip below the ground); the state
+            is restored to before the step.
         """
         volts = np.asarray(drive_volts, dtype=float)
         if volts.shape != (self.na,):
@@ -699,6 +700,14 @@ class RobotPlant:
         n = self.n
         ok = integrate_period(self.y, self.backlash_a, volts, self.n_substeps, self.dt_s,
                               *self._args()[:15], self.anchors, self.contact_flags)
+        fell = ok and self._base_free[1] and self.y[self._base_idx[1]] < 0.0
+        if fell:
+            from .plant import PlantDivergedError
+            self.y[:], self.backlash_a[:], self.anchors[:], self.contact_flags[:] = saved
+            raise PlantDivergedError(
+                f'robot fell in period {self.period_index} (t = {self.time_s:.3f} s): the hip '
+                f'joint went below the ground (body pitch {self.base_pose_of(self.y)[2]:.2f} rad);'
+                ' only the feet touch the ground in this model')
         if not ok:
             from .plant import PlantDivergedError
             bad = self.y.copy()

@@ -193,29 +193,38 @@ def test_dither_reduces_the_valve_hysteresis_tracking_error(bbh2, bbh2_standing)
     assert errors[0.15] < 0.3 * errors[0.0]
 
 
-def test_halving_the_step_changes_a_hopping_trajectory_less_than_half_a_percent(bbh2_values):
-    """2 s of open-loop 3 Hz valve drive on the legs (hip valve closed): the feet leave the ground.
+def test_halving_the_step_changes_a_hopping_trajectory_less_than_half_a_percent(bbh2,
+                                                                                bbh2_standing):
+    """2 s of 3 Hz hopping (§4.3.2 excitation, feet off the ground ~30% of the time).
 
-    Measured: 0.031% (4 vs 8 sub-steps).  Closed-loop runs are not used here because the
-    backlash and stick-slip make them sensitive to round-off (see the report).
+    The valve voltages of a closed-loop run are recorded and replayed open loop at the
+    configured step and at half of it, from the same state: the comparison then sees
+    the integrator only.  (Re-closing the loop at each step size compares two different
+    runs: the backlash and stick-slip make the closed loop sensitive to round-off; the
+    left and right legs of one run already drift apart at the 1e-16 level that way.)
+    Measured: 0.005% RMS change of the body height, <= 0.05% of the pistons.
     """
-    def run(substeps):
-        robot = _robot(bbh2_values, **{'timing.integration_substeps': substeps})
-        plant = make_plant(robot)
+    demands = rr.leg_sine_demands(bbh2, 0.002, 3.0, 0.0)
+    plant = copy.deepcopy(bbh2_standing)
+    rr.run_position_control(bbh2, demands, 2.0, KP, KI, plant=plant)     # hopping builds up
+    start = copy.deepcopy(plant)
+    drives = rr.run_position_control(bbh2, demands, 2.0, KP, KI, plant=plant).drive_v
+
+    def replay(substeps):
+        p = copy.deepcopy(start)
+        p.n_substeps = substeps
         out, air = [], 0
-        for k in range(2000):
-            u = 2.0 * math.sin(2 * math.pi * 3.0 * k * robot.control_period_s)
-            plant.step_period(np.array([u, u, 0.0]))
-            snap = plant.snapshot()
-            out.append([snap.body_pose[1], *snap.piston_position_m[:2]])
-            air += bool((snap.contact_force_n[:, 1] <= 0.0).all())
+        for u in drives:
+            p.step_period(u)
+            snap = p.snapshot()
+            out.append([snap.body_pose[1], *snap.piston_position_m])
+            air += bool((snap.contact_force_n[:, 1] <= 0.0).any())
         return np.array(out), air
-    n = bbh2_values['timing.integration_substeps']
-    coarse, air = run(n)
-    fine, _ = run(2 * n)
-    assert air > 100                                      # it hops
+    coarse, air = replay(bbh2.integration_substeps)
+    fine, _ = replay(2 * bbh2.integration_substeps)
+    assert air > 400                                      # it hops
     rel = np.sqrt(np.mean((coarse - fine) ** 2, axis=0)) / np.std(fine, axis=0)
-    print(f'relative RMS change on halving the step: {rel}')
+    print(f'relative RMS change on halving the step (body, pistons): {rel}')
     assert np.all(rel < 0.005)
 
 
@@ -229,6 +238,16 @@ def test_blow_up_raises_clear_error_and_keeps_state(bbh2):
     np.testing.assert_array_equal(plant.y, before)
     with pytest.raises(ValueError, match='left_leg, right_leg, hip'):
         plant.step_period(np.zeros(2))
+
+
+def test_falling_over_on_the_planar_rig_stops_with_a_clear_error(bbh2_values):
+    """No balance controller (§5.3): the robot topples; the plant stops when the hip hits the ground."""
+    robot = _robot(bbh2_values, **{'robot.rig': 'planar', 'ground.friction_coefficient': 0.8,
+                                   'rig.initial_pitch_rad': 0.1})
+    plant = make_plant(robot)
+    with pytest.raises(PlantDivergedError, match='fell'):
+        rr.run_position_control(robot, [rr.constant(0.0)] * 3, 5.0, KP, KI, plant=plant)
+    assert plant.snapshot().body_pose[1] >= 0.0
 
 
 def test_oil_compressibility_keeps_an_oscillation_going(bbh2_values):
