@@ -175,7 +175,7 @@ class PlantSnapshot:
     joint_position: Optional[np.ndarray] = None       # (n_joints,) [rad or m]
     joint_velocity: Optional[np.ndarray] = None       # (n_joints,) [rad/s or m/s]
     spring_extension_m: Optional[np.ndarray] = None   # (n_legs,) l_s = l_GF' - l_GF
-    heel_angle_rad: Optional[np.ndarray] = None       # angles of sensors.encoder_joints [rad] (BBH2: heels, §4.1)
+    heel_angle_rad: Optional[np.ndarray] = None       # sensors.encoder_joints [rad] (heels, §4.1)
     contact_force_n: Optional[np.ndarray] = None      # (n_feet, 2) [tangential, normal]
     foot_position_m: Optional[np.ndarray] = None      # (n_feet, 2) [x, y]
     in_contact: Optional[np.ndarray] = None           # (n_feet,) bool
