@@ -17,18 +17,19 @@ import time
 import numpy as np
 
 from .params import RobotParams, is_robot_key, load_params_file
-from .plant import make_plant
+from .plant import PlantDivergedError, make_plant
 from . import robot_runs as rr
 
 
-def _best_of(repeats, run, seconds):
-    """Best (wall, CPU) real-time factors of ``repeats`` runs of ``seconds`` simulated."""
+def _best_of(repeats, run, dt_s):
+    """Best (wall, CPU) real-time factors of ``repeats`` calls of ``run() -> periods done``."""
     wall, cpu = 0.0, 0.0
     for _ in range(repeats):
         t0, c0 = time.perf_counter(), time.process_time()
-        run()
-        wall = max(wall, seconds / (time.perf_counter() - t0))
-        cpu = max(cpu, seconds / (time.process_time() - c0))
+        periods = run()
+        simulated = periods * dt_s
+        wall = max(wall, simulated / (time.perf_counter() - t0))
+        cpu = max(cpu, simulated / max(time.process_time() - c0, 1e-9))
     return wall, cpu
 
 
@@ -41,7 +42,7 @@ def main(argv=None) -> None:
         values['robot.rig'] = argv[1]
         if argv[1] == 'planar':
             values['ground.friction_coefficient'] = 0.8
-    seconds = float(argv[2]) if len(argv) > 2 else 2.0
+    seconds = float(argv[2]) if len(argv) > 2 else 1.0
     robot = RobotParams.from_values(values)
     plant = make_plant(robot)
     plant.step_period(np.zeros(len(robot.actuators)))        # compile / load the cache
@@ -50,14 +51,29 @@ def main(argv=None) -> None:
                         for a in robot.actuator_names]) for k in range(n)]
 
     def open_loop():
+        # without a balance controller the planar robot topples within about a second;
+        # the periods integrated before the fall still count
         plant.reset()
-        for u in drives:
-            plant.step_period(u)
-    plant_only = _best_of(5, open_loop, seconds)
-    rr.run_position_control(robot, rr.leg_sine_demands(robot, 0.002, 3.0, 0.0), 0.01, 320.0,
-                            120.0)
-    loop = _best_of(5, lambda: rr.run_position_control(
-        robot, rr.leg_sine_demands(robot, 0.002, 3.0, 0.0), seconds, 320.0, 120.0), seconds)
+        done = 0
+        try:
+            for u in drives:
+                plant.step_period(u)
+                done += 1
+        except PlantDivergedError:
+            pass
+        return done
+
+    def closed_loop():
+        p = make_plant(robot)
+        try:
+            rr.run_position_control(robot, rr.leg_sine_demands(robot, 0.002, 3.0, 0.0), seconds,
+                                    320.0, 120.0, plant=p)
+        except PlantDivergedError:
+            pass
+        return p.period_index
+    plant_only = _best_of(5, open_loop, robot.control_period_s)
+    closed_loop()
+    loop = _best_of(5, closed_loop, robot.control_period_s)
     print(f'{robot.name} rig={robot.rig.kind} dof={plant.n} substeps={robot.integration_substeps}: '
           f'real-time factor wall/CPU: plant alone {plant_only[0]:.1f}/{plant_only[1]:.1f}, '
           f'in-process PI loop with snapshots {loop[0]:.1f}/{loop[1]:.1f}')
