@@ -201,12 +201,9 @@ bbh_controller:
       ki_per_s_m: 120.0                           # Table 5.2
       output_limit: 1.0                           # §3.3.1: saturate at the hardware output range
       anti_windup_time_constant_s: 0.02           # estimate: thesis gives no value
-    demand:
-      kind: sine                                  # §4.3.2: 2 mm sinusoid on the average leg position
+    demand:                                       # pi_position applies one demand to every actuator, hip included:
+      kind: constant                              # hold mid-stroke (the §5.2.3 drop test); the §4.3.2 leg-only sinusoid needs per-actuator demands
       offset_m: 0.0
-      amplitude_m: 0.002
-      frequency_hz: 3.0
-      start_s: 1.0
 
 bbh_recorder:
   ros__parameters:
