@@ -38,7 +38,7 @@ import math
 
 import numpy as np
 
-from ._jit import njit, njit_inline
+from ._jit import njit_inline
 
 REVOLUTE = 0
 PRISMATIC = 1

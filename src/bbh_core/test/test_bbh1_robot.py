@@ -54,7 +54,7 @@ def test_pinned_feet_stay_pinned_while_the_robot_topples(bbh2_values):
     robot = RobotParams.from_values(v)
     plant = make_plant(robot)
     start = plant.snapshot().foot_position_m.copy()
-    tr = rr.run_position_control(robot, [rr.constant(0.0)] * 3, 0.8, 320.0, 120.0, plant=plant)
+    rr.run_position_control(robot, [rr.constant(0.0)] * 3, 0.8, 320.0, 120.0, plant=plant)
     snap = plant.snapshot()
     assert abs(snap.body_pose[2]) > 0.1                     # it topples (unstable, §5.1)
     assert np.abs(snap.foot_position_m - start).max() < 1e-3
