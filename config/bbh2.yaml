@@ -14,7 +14,7 @@
       rig: vertical                               # Fig 4.3: body constrained to vertical motion (planar, fixed_body, pinned_foot also valid)
     timing:
       control_period_s: 0.001                     # Table 3.10: 1 kHz sampling
-      integration_substeps: 4                     # estimate: RK4 at 250 us (stable: fastest modes ~1800 rad/s toe-ground, 940 rad/s spool); halving it changes a 2 s hopping run by 0.03% RMS (test_bbh2_plant)
+      integration_substeps: 4                     # estimate: RK4 at 250 us (stable: fastest modes ~1800 rad/s toe-ground, 940 rad/s spool); halving it changes a 2 s hopping run by < 0.05% RMS (replayed valve drive, test_bbh2_plant)
     hydraulics:
       supply_pressure_pa: 160.0e+5                # Paper 3 Table 3
       return_pressure_pa: 0.0                     # Paper 3 Table 3
@@ -202,12 +202,9 @@ bbh_controller:
       ki_per_s_m: 120.0                           # Table 5.2
       output_limit: 1.0                           # §3.3.1: saturate at the hardware output range
       anti_windup_time_constant_s: 0.02           # estimate: thesis gives no value
-    demand:
-      kind: sine                                  # §4.3.2: 2 mm sinusoid on the average leg position
+    demand:                                       # pi_position applies one demand to every actuator, hip included:
+      kind: constant                              # hold mid-stroke (the §5.2.3 drop test); the §4.3.2 leg-only sinusoid needs per-actuator demands
       offset_m: 0.0
-      amplitude_m: 0.002
-      frequency_hz: 3.0
-      start_s: 1.0
 
 bbh_recorder:
   ros__parameters:

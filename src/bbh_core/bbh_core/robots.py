@@ -629,7 +629,7 @@ class RobotPlant:
         m, h = self.tree.mass_matrix(self.robot.rig.gravity_m_s2)
         rhs = -h
         for s in range(self.springs.shape[0]):
-            rhs = rhs + self._element_force(self.springs[s, SP_BA:SP_BY + 1], q, 'spring', s)
+            rhs = rhs + self._spring_generalised_force(s)
         cols = []
         nbase = self._joint_slice.start
         pinned = self.ground[G_PINNED] > 0.5
@@ -653,11 +653,12 @@ class RobotPlant:
         u = (p2 - p1) / np.linalg.norm(p2 - p1)
         return u @ (j2 - j1)
 
-    def _element_force(self, row, q, kind, s) -> np.ndarray:
+    def _spring_generalised_force(self, s: int) -> np.ndarray:
+        """Generalised force (n,) of leg spring ``s`` at rest, after tree.update()."""
+        row = self.springs[s, SP_BA:SP_BY + 1]
         p1, _, _ = self.tree.point(int(row[0]), row[1:3])
         p2, _, _ = self.tree.point(int(row[3]), row[4:6])
-        length = float(np.linalg.norm(p2 - p1))
-        f = _spring_force(self.springs[s], length, 0.0)
+        f = _spring_force(self.springs[s], float(np.linalg.norm(p2 - p1)), 0.0)
         return f * self._element_jacobian(row)
 
     def reset(self) -> None:
@@ -686,8 +687,9 @@ class RobotPlant:
     def step_period(self, drive_volts: np.ndarray) -> None:
         """Integrate one control period with the given held motor-controller voltages [V].
 
-        :raises PlantDivergedError: on NaN, a non-positive-definite mass matrix
-            or runaway speeds/pressures (state restored to before the step).
+        :raises PlantDivergedError: on NaN, a non-positive-definite mass matrix,
+            runaway speeds/pressures or a fall (hip below the ground); the state
+            is restored to before the step.
         """
         volts = np.asarray(drive_volts, dtype=float)
         if volts.shape != (self.na,):
@@ -699,6 +701,14 @@ class RobotPlant:
         n = self.n
         ok = integrate_period(self.y, self.backlash_a, volts, self.n_substeps, self.dt_s,
                               *self._args()[:15], self.anchors, self.contact_flags)
+        fell = ok and self._base_free[1] and self.y[self._base_idx[1]] < 0.0
+        if fell:
+            from .plant import PlantDivergedError
+            self.y[:], self.backlash_a[:], self.anchors[:], self.contact_flags[:] = saved
+            raise PlantDivergedError(
+                f'robot fell in period {self.period_index} (t = {self.time_s:.3f} s): the hip '
+                f'joint went below the ground (body pitch {self.base_pose_of(self.y)[2]:.2f} rad);'
+                ' only the feet touch the ground in this model')
         if not ok:
             from .plant import PlantDivergedError
             bad = self.y.copy()

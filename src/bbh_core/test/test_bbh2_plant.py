@@ -25,8 +25,8 @@ def _robot(values, **changes):
 def test_energy_is_conserved_without_dissipation(bbh2_values):
     """Dropped onto the ground, valves closed, every damper and friction off: drift < 0.5%.
 
-    Measured at 100 us steps: 3.0 mJ worst drift against 2.2 J of peak kinetic energy over 5 s
-    (0.14%); at the configured 200 us, 15 mJ (0.7%), converging at second order.
+    Measured at 125 us steps: 2.4 mJ worst drift against 2.2 J of peak kinetic energy over 5 s
+    (0.11%); at the configured 250 us, 20 mJ (0.9%), falling about 8x per halving.
     """
     values = dict(bbh2_values)
     for s in ('left_spring', 'right_spring'):
@@ -36,7 +36,7 @@ def test_energy_is_conserved_without_dissipation(bbh2_values):
                    'ground.tangential_damping_n_s_per_m': 0.0,
                    'cylinder.coulomb_friction_n': 0.0, 'cylinder.end_stop_damping_n_s_per_m': 0.0,
                    'cylinder.viscous_damping_n_s_per_m': 0.0,
-                   'timing.integration_substeps': 10})
+                   'timing.integration_substeps': 8})
     plant = make_plant(RobotParams.from_values(values))
     e0 = plant.snapshot().energy_j
     totals, kinetic, spring, oil, ground = [], [], [], [], []
@@ -111,12 +111,13 @@ def _hand_calculation(bbh2, eps_m, hip_angle_rad):
             + cross(cs - b, -m_shank * g * up) + cross(f - b, tension))
     force = -rest / cross(c - b, u_dc)
     act = bbh2.actuators[0]
-    pressure = (force + bbh2.supply_pressure_pa * act.annulus_area_m2) / act.piston_area_m2  # eq 4-5
+    pressure = (force + bbh2.supply_pressure_pa * act.annulus_area_m2) \
+        / act.piston_area_m2                                                       # eq 4-5
     return np.linalg.norm(gpt - f) - l0, pressure
 
 
 def test_static_equilibrium_matches_hand_calculation(bbh2, bbh2_standing):
-    """Measured: spring 12.83 mm, P_c 111.6 bar; hand calculation agrees to < 0.1%."""
+    """Measured: spring 12.876 mm, P_c 111.56 bar; the hand calculation agrees to 1e-6."""
     snap = bbh2_standing.snapshot()
     assert np.all(np.abs(snap.body_velocity) < 1e-3)            # at rest
     assert snap.contact_force_n[:, 1] == pytest.approx(
@@ -152,8 +153,8 @@ def test_sinusoid_excitation_lifts_off_at_resonance_only(bbh2, bbh2_standing):
     """§4.3.2, Figs 4.13-4.15: 2 mm sinusoid on the average leg position.
 
     Measured: 1 Hz never lifts off; 2 Hz shows the 1 Hz beat of the 2 Hz drive with the
-    3 Hz natural mode (spring minimum 5.0 mm against 9.8 mm at 1 Hz) but no lift-off;
-    3 Hz lifts off in 11 of 12 cycles.
+    3 Hz natural mode (spring minimum 5.0 mm against 9.7 mm at 1 Hz; static 12.9 mm) but
+    no lift-off, unlike Fig 4.14; 3 Hz lifts off in 11 of 12 cycles.
     """
     off1, tr1 = _lift_off_per_cycle(bbh2, bbh2_standing, 1.0, 3)
     assert off1.sum() == 0 and tr1.spring_extension_m.min() > 0.0
@@ -193,29 +194,38 @@ def test_dither_reduces_the_valve_hysteresis_tracking_error(bbh2, bbh2_standing)
     assert errors[0.15] < 0.3 * errors[0.0]
 
 
-def test_halving_the_step_changes_a_hopping_trajectory_less_than_half_a_percent(bbh2_values):
-    """2 s of open-loop 3 Hz valve drive on the legs (hip valve closed): the feet leave the ground.
+def test_halving_the_step_changes_a_hopping_trajectory_less_than_half_a_percent(bbh2,
+                                                                                bbh2_standing):
+    """2 s of 3 Hz hopping (§4.3.2 excitation, feet off the ground ~30% of the time).
 
-    Measured: 0.03% (4 vs 8 sub-steps).  Closed-loop runs are not used here because the
-    backlash and stick-slip make them sensitive to round-off (see the report).
+    The valve voltages of a closed-loop run are recorded and replayed open loop at the
+    configured step and at half of it, from the same state: the comparison then sees
+    the integrator only.  (Re-closing the loop at each step size compares two different
+    runs: the backlash and stick-slip make the closed loop sensitive to round-off; the
+    left and right legs of one run already drift apart at the 1e-16 level that way.)
+    Measured: 0.005% RMS change of the body height, <= 0.05% of the pistons.
     """
-    def run(substeps):
-        robot = _robot(bbh2_values, **{'timing.integration_substeps': substeps})
-        plant = make_plant(robot)
+    demands = rr.leg_sine_demands(bbh2, 0.002, 3.0, 0.0)
+    plant = copy.deepcopy(bbh2_standing)
+    rr.run_position_control(bbh2, demands, 2.0, KP, KI, plant=plant)     # hopping builds up
+    start = copy.deepcopy(plant)
+    drives = rr.run_position_control(bbh2, demands, 2.0, KP, KI, plant=plant).drive_v
+
+    def replay(substeps):
+        p = copy.deepcopy(start)
+        p.n_substeps = substeps
         out, air = [], 0
-        for k in range(2000):
-            u = 2.0 * math.sin(2 * math.pi * 3.0 * k * robot.control_period_s)
-            plant.step_period(np.array([u, u, 0.0]))
-            snap = plant.snapshot()
-            out.append([snap.body_pose[1], *snap.piston_position_m[:2]])
-            air += bool((snap.contact_force_n[:, 1] <= 0.0).all())
+        for u in drives:
+            p.step_period(u)
+            snap = p.snapshot()
+            out.append([snap.body_pose[1], *snap.piston_position_m])
+            air += bool((snap.contact_force_n[:, 1] <= 0.0).any())
         return np.array(out), air
-    n = bbh2_values['timing.integration_substeps']
-    coarse, air = run(n)
-    fine, _ = run(2 * n)
-    assert air > 100                                      # it hops
+    coarse, air = replay(bbh2.integration_substeps)
+    fine, _ = replay(2 * bbh2.integration_substeps)
+    assert air > 400                                      # it hops
     rel = np.sqrt(np.mean((coarse - fine) ** 2, axis=0)) / np.std(fine, axis=0)
-    print(f'relative RMS change on halving the step: {rel}')
+    print(f'relative RMS change on halving the step (body, pistons): {rel}')
     assert np.all(rel < 0.005)
 
 
@@ -229,6 +239,16 @@ def test_blow_up_raises_clear_error_and_keeps_state(bbh2):
     np.testing.assert_array_equal(plant.y, before)
     with pytest.raises(ValueError, match='left_leg, right_leg, hip'):
         plant.step_period(np.zeros(2))
+
+
+def test_falling_over_on_the_planar_rig_stops_with_a_clear_error(bbh2_values):
+    """No balance controller (§5.3): the robot topples; the plant stops when the hip hits the ground."""
+    robot = _robot(bbh2_values, **{'robot.rig': 'planar', 'ground.friction_coefficient': 0.8,
+                                   'rig.initial_pitch_rad': 0.1})
+    plant = make_plant(robot)
+    with pytest.raises(PlantDivergedError, match='fell'):
+        rr.run_position_control(robot, [rr.constant(0.0)] * 3, 5.0, KP, KI, plant=plant)
+    assert plant.snapshot().body_pose[1] >= 0.0
 
 
 def test_oil_compressibility_keeps_an_oscillation_going(bbh2_values):
@@ -253,7 +273,8 @@ def test_oil_compressibility_keeps_an_oscillation_going(bbh2_values):
         result[scale] = np.array(body), np.array(piston)
     body, piston = result[1.0]
     rigid_body, rigid_piston = result[30.0]
-    print('body ptp per s [mm]: nominal', np.round(1e3 * body, 2), 'rigid', np.round(1e3 * rigid_body, 2))
+    print('body ptp per s [mm]: nominal', np.round(1e3 * body, 2),
+          'rigid', np.round(1e3 * rigid_body, 2))
     assert np.all(piston[8:] > 0.3e-3) and np.all(body[8:] > 2.0e-3)   # kept going
     assert np.all(np.diff(rigid_body) < 0.0)                           # dies away
     assert rigid_body[-1] < 0.03 * rigid_body[0] and np.all(rigid_piston[8:] < 0.01e-3)
