@@ -11,7 +11,7 @@ from __future__ import annotations
 import sys
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import Imu
 
@@ -104,9 +104,7 @@ def main(args=None) -> None:
     code = 0
     try:
         node = EstimatorNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
+        ns.spin_node(node)
     except ParamsError as exc:
         print(f'[bbh] error: {exc}', file=sys.stderr, flush=True)
         code = 2
