@@ -43,7 +43,14 @@ def test_kill_controller_nulls_valves_latches_and_sim_keeps_running(tmp_path):
     # last few messages still in flight
     samples = sorted({m.period_index for _, m in data['/bbh/daq/sample']})
     assert samples == list(range(len(samples))) and len(samples) >= n - TAIL
-    j = max(m.period_index for _, m in data['/bbh/control/valve_command'])
+    # the last command hw received (kill -9 may lose the dead controller's last messages to
+    # the recorder, not necessarily to hw): the watchdog fault names it
+    diags = [diag_values(m)['bbh_hw: io'] for _, m in data['/diagnostics']]
+    faulted = [d for d in diags if d['fault']]
+    assert faulted, [d['_message'] for d in diags]
+    j = int(faulted[0]['fault_period']) - WATCHDOG_PERIODS - 1
+    j_bag = max(m.period_index for _, m in data['/bbh/control/valve_command'])
+    assert j - 20 <= j_bag <= j
     assert 200 < j < n - 100, f'controller died at period {j}'
     volts = {}
     for _, m in data['/bbh/daq/command']:
@@ -56,11 +63,7 @@ def test_kill_controller_nulls_valves_latches_and_sim_keeps_running(tmp_path):
     for k in range(j + 1, j + WATCHDOG_PERIODS + 1):
         assert np.array_equal(volts[k], volts[j])         # held, not yet tripped
     # fault latched and published, naming the watchdog and the last command period
-    diags = [diag_values(m)['bbh_hw: io'] for _, m in data['/diagnostics']]
-    faulted = [d for d in diags if d['fault']]
-    assert faulted, [d['_message'] for d in diags]
     assert 'watchdog' in faulted[0]['fault'] and str(j) in faulted[0]['fault']
-    assert int(faulted[0]['fault_period']) == j + WATCHDOG_PERIODS + 1
     assert faulted[0]['_level'] == 2                      # DiagnosticStatus.ERROR
     last = diags[-1]
     assert last['fault'] == faulted[0]['fault'] and int(last['period_index']) >= n - 1000
