@@ -114,7 +114,7 @@ class Graph:
             proc.send_signal(sig)
 
     def stop(self, timeout_s: float = 10.0) -> dict[str, int]:
-        """SIGINT every running node, then SIGKILL stragglers.
+        """SIGINT every running node, then SIGKILL stragglers (``timeout_s`` each phase).
 
         The recorder goes first, while the publishers are still alive to
         deliver what is in flight; it drains its subscriptions and closes the
@@ -130,6 +130,8 @@ class Graph:
             except subprocess.TimeoutExpired:
                 recorder.kill()
                 codes['recorder'] = recorder.wait()
+        # the other nodes get their own timeout: closing a long recording can take most of it
+        deadline = time.monotonic() + timeout_s
         for proc in self.procs.values():
             if proc.poll() is None:
                 proc.send_signal(signal.SIGINT)
