@@ -1,4 +1,4 @@
-"""The BBH2 scenarios of config/scenarios through the graph as separate processes; checks on the bags.
+"""The BBH2 scenarios of config/scenarios through the graph as separate processes; bag checks.
 
 Each run is the scenario file itself (``./bbh run <name>``) with a shorter
 simulated time: sim -> hw -> estimator -> controller (on the estimator's

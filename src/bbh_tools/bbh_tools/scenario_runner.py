@@ -94,7 +94,8 @@ def run_hopping_graph(sc: scenarios.Scenario, run_dir: pathlib.Path, domain: int
     if sc.sweep_parameter:
         vals = [r['value'] for r in runs]
         out['trends'] = {
-            'amplitude_rises': _trend(vals, [r['spring_displacement_amplitude_m'] for r in runs], 1),
+            'amplitude_rises': _trend(vals, [r['spring_displacement_amplitude_m']
+                                             for r in runs], 1),
             'frequency_falls': _trend(vals, [r['hop_frequency_hz'] for r in runs], -1)}
     return out
 
@@ -112,7 +113,8 @@ def _in_process_point(args) -> dict:
     sim = sc.node_values('bbh_sim', value)
     robot = RobotParams.from_values({k: v for k, v in sim.items() if is_robot_key(k)})
     ctrl = sc.node_values('bbh_controller', value)
-    tr = run_switched(robot, ctrl, ctrl['controller'], parse_schedule(ctrl.get('switch_schedule', [])),
+    schedule = parse_schedule(ctrl.get('switch_schedule', []))
+    tr = run_switched(robot, ctrl, ctrl['controller'], schedule,
                       sc.duration_s, float(ctrl.get('velocity_cutoff_hz', 50.0)),
                       settle_s=float(sim.get('settle_s', 0.0)))
     keep = tr.time_s >= sc.analysis_start_s - 1e-9

@@ -144,7 +144,8 @@ def load(root: pathlib.Path, name: str) -> Scenario:
         raise ScenarioError(f'{path} is not valid YAML: {exc}') from None
     unknown = set(doc) - {'scenario', 'overlay'}
     if unknown or 'scenario' not in doc:
-        raise ScenarioError(f'{path}: top-level keys must be scenario and overlay, got {sorted(doc)}')
+        raise ScenarioError(f'{path}: top-level keys must be scenario and overlay, '
+                            f'got {sorted(doc)}')
     s = doc['scenario']
     known = {'description', 'params', 'runner', 'graph', 'analysis', 'analysis_start_s', 'sweep',
              'reference'}

@@ -1,4 +1,5 @@
-"""Scenario files: every file in config/scenarios loads; sweeps set the parameter; errors name keys."""
+"""Scenario files: every file in config/scenarios loads; sweeps set one parameter;
+errors name the key."""
 import pathlib
 
 import pytest
