@@ -32,6 +32,8 @@ Services:
 - ``~/pause`` (std_srvs/SetBool): ``true`` stops at the next period boundary
   (no /clock, no samples; the node keeps serving), ``false`` resumes.  A
   paused lock-step run continues exactly as it would have without the pause.
+
+Both responses name the number of periods integrated so far.
 """
 from __future__ import annotations
 
@@ -79,6 +81,7 @@ NODE_SPECS = [
     ParamSpec('marker_frame_id', 'str', 'frame of the link markers', default='world'),
 ]
 
+ACK_TIMEOUT_S = 10.0        # wall-clock wait at exit for readers to acknowledge [s]
 PAUSED_SPIN_S = 0.05        # wake-up while paused: services stay responsive
 MARKER_LINE_WIDTH_M = 0.004
 _LINK_COLOUR = ColorRGBA(r=0.2, g=0.4, b=0.9, a=1.0)
@@ -156,6 +159,8 @@ class SimNode(Node):
         self.marker_pub = self.create_publisher(MarkerArray, ns.TOPIC_MARKERS, 10)
         self.command_sub = self.create_subscription(DaqCommand, ns.TOPIC_DAQ_COMMAND,
                                                     self._on_command, qos)
+        self._own_publishers = {ns.TOPIC_DAQ_SAMPLE: self.sample_pub, '/clock': self.clock_pub,
+                                ns.TOPIC_PLANT_STATE: self.truth_pub}
         self.reset_srv = self.create_service(Trigger, '~/reset', self._on_reset)
         self.pause_srv = self.create_service(SetBool, '~/pause', self._on_pause)
         self.executor_ = ns.make_executor()
@@ -171,29 +176,41 @@ class SimNode(Node):
     def _on_reset(self, _request, response):
         self.reset_requested = True
         response.success = True
-        response.message = ('plant reset to its initial state and sim time to 0 at the next '
-                            'period boundary')
+        response.message = (f'periods integrated: {self.plant.period_index}; the plant returns '
+                            'to its initial state and sim time to 0 at the next period boundary')
         return response
 
     def _on_pause(self, request, response):
         self.paused = bool(request.data)
         response.success = True
-        response.message = 'paused' if self.paused else 'running'
+        response.message = (f'{"paused" if self.paused else "running"}; periods integrated: '
+                            f'{self.plant.period_index}')
         return response
 
     # ------------------------------------------------------------------ start-up
+    def _subscriber_count(self, topic: str) -> int:
+        """Readers of ``topic``: DDS-matched ones for the simulator's own topics.
+
+        The ROS graph lists a subscription before DDS has matched it with our
+        writer; messages published in between never reach it (volatile QoS).
+        Under load that gap was seen to exceed a second, costing the recorder
+        the first periods, so our own topics count matched readers.
+        """
+        pub = self._own_publishers.get(topic)
+        return pub.get_subscription_count() if pub is not None else self.count_subscribers(topic)
+
     def _graph_ready(self) -> bool:
         if self.count_publishers(ns.TOPIC_DAQ_COMMAND) < 1:
             return False
-        return all(self.count_subscribers(t) >= c for t, c in self.wait_for)
+        return all(self._subscriber_count(t) >= c for t, c in self.wait_for)
 
     def wait_for_graph(self) -> None:
         """Block until the hardware node and every awaited subscriber are connected."""
         deadline = time.monotonic() + self.startup_timeout_s
         while not self._graph_ready():
             if time.monotonic() > deadline:
-                missing = [f'{t} ({self.count_subscribers(t)}/{c} subscribers)'
-                           for t, c in self.wait_for if self.count_subscribers(t) < c]
+                missing = [f'{t} ({self._subscriber_count(t)}/{c} subscribers)'
+                           for t, c in self.wait_for if self._subscriber_count(t) < c]
                 raise GraphNotReadyError(
                     f'graph not ready after {self.startup_timeout_s} s: command publishers '
                     f'{self.count_publishers(ns.TOPIC_DAQ_COMMAND)}/1, waiting for '
@@ -394,6 +411,7 @@ class SimNode(Node):
             self.get_logger().error(f'simulation stopped: {exc}')
             return 3
         wall = time.monotonic() - wall_start
+        self._wait_for_acks()
         sim = self.periods_run * self.robot.control_period_s
         self.get_logger().info(
             f'done: {self.periods_run} periods, {sim:.3f} s sim in {wall:.3f} s wall '
@@ -404,6 +422,18 @@ class SimNode(Node):
         report.update(self.timing)
         self.get_logger().info('timing ' + json.dumps(report))
         return 0
+
+    def _wait_for_acks(self) -> None:
+        """Before exiting, let slow readers (the recorder) acknowledge what we published.
+
+        Samples a reliable reader has not yet taken die with our writers; a
+        recorder lagging by ~100 periods under load lost the end of the run.
+        """
+        from rclpy.duration import Duration
+        for topic, pub in self._own_publishers.items():
+            if not pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S)):
+                self.get_logger().warning(f'{topic}: not every reader acknowledged the last '
+                                          f'messages within {ACK_TIMEOUT_S} s')
 
     def _latest_command(self) -> DaqCommand | None:
         self.executor_.spin_once(timeout_sec=0.0)

@@ -151,7 +151,8 @@ def test_pause_holds_time_keeps_serving_and_does_not_change_the_run(graph):
     np.testing.assert_array_equal(sim.plant.snapshot().piston_position_m, y)
     assert len(responder.samples) == samples       # no samples while paused
     # the node still answers services while paused
-    assert _call(sim, responder.pause_client, SetBool.Request(data=False)).message == 'running'
+    assert _call(sim, responder.pause_client, SetBool.Request(data=False)).message == \
+        f'running; periods integrated: {k}'
     second = _run(sim, 70)
     # reference: the same 120 periods without a pause, after a reset
     assert _call(sim, responder.reset_client, Trigger.Request()).success

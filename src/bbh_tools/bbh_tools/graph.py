@@ -36,6 +36,11 @@ BENCH_TOPICS = (
 )
 
 
+#: Wall time the recorder gets after the simulator exits, before it is stopped [s]: under
+#: load it lags the lock-step chain by tens of periods, which a SIGINT would cut off.
+RECORDER_DRAIN_S = 1.0
+
+
 class GraphError(RuntimeError):
     """An executable is missing or a node exited with an error."""
 
@@ -162,14 +167,16 @@ def run_bench_graph(install_dir: pathlib.Path, params_file: pathlib.Path,
         graph.start('hw')
         graph.start('controller')
         # hw + recorder on the samples; controller + recorder on the hw state
+        # /clock: the recorder records it and stamps with it (its time source)
         graph.start('sim', {'wait_for_subscribers':
-                            '["/bbh/daq/sample=2","/bbh/hw/state=2",'
+                            '["/bbh/daq/sample=2","/bbh/hw/state=2","/clock=2",'
                             '"/bbh/control/valve_command=2","/bbh/daq/command=2"]'})
         if probe is not None:
             probe(graph, 'started')
         code = graph.wait('sim', sim_timeout_s)
         if probe is not None:
             probe(graph, 'sim_exiting')
+        time.sleep(RECORDER_DRAIN_S)     # the recorder may lag; let it take what is in flight
         codes = graph.stop()
     bag_dir.mkdir(parents=True, exist_ok=True)
     for f in files:
