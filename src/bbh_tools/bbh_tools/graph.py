@@ -38,6 +38,11 @@ BENCH_TOPICS = (
 )
 
 
+#: Wall time the recorder gets after the simulator exits, before it is stopped [s]: under
+#: load it lags the lock-step chain by tens of periods, which a SIGINT would cut off.
+RECORDER_DRAIN_S = 1.0
+
+
 class GraphError(RuntimeError):
     """An executable is missing or a node exited with an error."""
 
@@ -161,9 +166,10 @@ def topics_parameter(topics=BENCH_TOPICS) -> str:
 START_ORDER = ('recorder', 'hw', 'estimator', 'controller', 'sim')
 
 #: The bench graph's simulator waits for: hw + recorder on the samples, controller + recorder
-#: on the hw state, sim + recorder on the commands.
-BENCH_WAIT_FOR = ('/bbh/daq/sample=2', '/bbh/hw/state=2', '/bbh/control/valve_command=2',
-                  '/bbh/daq/command=2')
+#: on the hw state, sim + recorder on the commands; /clock: the recorder records it and
+#: stamps with it (its time source).
+BENCH_WAIT_FOR = ('/bbh/daq/sample=2', '/bbh/hw/state=2', '/clock=2',
+                  '/bbh/control/valve_command=2', '/bbh/daq/command=2')
 
 
 def run_bench_graph(install_dir: pathlib.Path, params_file: pathlib.Path,
@@ -251,6 +257,7 @@ def run_graph(install_dir: pathlib.Path, params_files: list[pathlib.Path],
         code = _wait_sim(graph, sim_timeout_s)
         if probe is not None:
             probe(graph, 'sim_exiting')
+        time.sleep(RECORDER_DRAIN_S)     # the recorder may lag; let it take what is in flight
         codes = graph.stop()
     bag_dir.mkdir(parents=True, exist_ok=True)
     for f in files:
