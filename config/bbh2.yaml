@@ -193,6 +193,9 @@ bbh_sim:
 bbh_hw:
   ros__parameters:
     backend: sim
+    encoder_joint_names: [left_ankle, right_ankle]   # §4.1: heel encoders (sensors.encoder_joints above)
+    encoder_channels: [0, 1]                      # daq.encoder_joint_channels above
+    encoder_zero_pose_rad: [0.0, 0.0]             # §4.1: counters zeroed with the springs at natural length
 
 bbh_controller:
   ros__parameters:

@@ -15,13 +15,13 @@ bbh_estimator:
       spring_arm_m: 0.075                         # §4.1: l_BG = l_EF = 75 mm
       shank_m: 0.150                              # §4.1: l_GF = l_BE = 150 mm
       bend_sign: 1.0                              # §4.1 / Fig 4.5: shank turns counter-clockwise from B->A (config/bbh2.yaml knee at -90 deg from the thigh)
-      foot_tip_along_foot_m: -0.2135              # estimate: toe 213.5 mm from the ankle E on the far side from F (config/bbh2.yaml contact.left_toe)
+      foot_tip_along_foot_m: -0.155               # estimate: toe 155 mm from the ankle E on the far side from F (config/bbh2.yaml contact.left_toe)
       foot_tip_normal_m: 0.0                      # estimate: toe on the foot line (config/bbh2.yaml)
       telescopic_leg_length_m: 0.4                # §5.3.2: l_0 = 0.4 m (unused by articulated legs)
-      hip_position_in_body_m: [-0.2413, -0.0444]  # estimate: hip joint A relative to the body CoG, minus mechanism.body.com_m of config/bbh2.yaml ("body CoG", §5.3.2)
+      hip_position_in_body_m: [-0.1917, -0.0444]  # estimate: hip joint A relative to the body CoG, minus mechanism.body.com_m of config/bbh2.yaml ("body CoG", §5.3.2)
       thigh_angle_at_mid_rad: -0.7853981634       # §4.1: 45 deg hip angle with the hip actuator at mid-stroke
-      hip_base_point_m: [0.21213, -0.12728]       # estimate: config/bbh2.yaml actuators.hip.base_point_m (hip geometry not in the thesis)
-      hip_rod_point_m: [0.0, 0.060]               # estimate: config/bbh2.yaml actuators.hip.rod_point_m, 60 mm crank
+      hip_base_point_m: [0.2404163, -0.0989949]   # estimate: config/bbh2.yaml actuators.hip.base_point_m (hip geometry not in the thesis)
+      hip_rod_point_m: [0.0, 0.100]               # estimate: config/bbh2.yaml actuators.hip.rod_point_m, 100 mm crank
       hip_mid_stroke_length_m: 0.240              # estimate: config/bbh2.yaml actuators.hip.mid_stroke_length_m
       on_threshold_m: 1.0e-3                      # estimate: ~17 encoder counts of l_s (0.045 deg/count x 75 mm = 0.06 mm, §3.1.3.2); 9.6 N of spring force
       off_threshold_m: 0.3e-3                     # estimate: 5 counts above the flight floor; gives < 2 ms event timing on 0.25 m/s bounces (test_estimation)

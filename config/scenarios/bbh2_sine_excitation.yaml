@@ -23,14 +23,3 @@ overlay:
       controller: modal                       # §4.3.1: stand on the position hold first
       switch_schedule: ["2.0=sine_excitation"]  # start the sine at t = 2 s (sim time)
       switchable_controllers: [pi_position, self_excited]   # declares the keys of config/bbh2.yaml and config/controllers_bbh2.yaml
-  bbh_hw:
-    ros__parameters:
-      encoder_joint_names: [left_ankle, right_ankle]   # §4.1: heel encoders (config/bbh2.yaml sensors.encoder_joints)
-      encoder_channels: [0, 1]                # config/bbh2.yaml daq.encoder_joint_channels
-      encoder_zero_pose_rad: [0.0, 0.0]       # §4.1: counters zeroed with the springs at natural length
-  bbh_estimator:
-    ros__parameters:
-      estimator:
-        foot_tip_along_foot_m: -0.155         # config/bbh2.yaml contact.left_toe (toe 155 mm from E, away from F)
-        hip_base_point_m: [0.2404163, -0.0989949]   # config/bbh2.yaml actuators.hip.base_point_m
-        hip_rod_point_m: [0.0, 0.100]         # config/bbh2.yaml actuators.hip.rod_point_m

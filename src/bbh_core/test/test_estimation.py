@@ -348,9 +348,17 @@ def test_bbh2_estimator_config_fragment(bbh2_robot):
     est = HopperEstimator(bbh2_robot, {k: v for k, v in values.items()
                                        if k.startswith('estimator.')})
     assert est.heel_joints == ('left_ankle', 'right_ankle')
-    # §4.1: 45 deg hip, mid-stroke, spring unloaded: the robot's CoM is above the toes; the
-    # body CoG (heavier than the legs, config/bbh2.yaml) lies within 30 mm of that vertical
+    # §4.1: 45 deg hip, mid-stroke, spring unloaded: the toe relative to the body CoG is where
+    # the simulator's multibody model puts it (same config/bbh2.yaml geometry)
+    from bbh_core.params import load_robot
+    from bbh_core.plant import make_plant
+    robot = load_robot(path.parent / 'bbh2.yaml')
+    truth = make_plant(robot).snapshot()
+    body = next(b for b in robot.mechanism.bodies if b.name == 'body')
+    cog = truth.body_pose[:2] + np.asarray(body.com_m)      # body upright at the start
     e = est.update(0.0, np.zeros(3), np.full(3, 60e5), np.zeros(2))
-    assert abs(e.foot_position_m[0, 0]) < 0.03
-    assert e.virtual_leg_length_m == pytest.approx(0.47, abs=0.01)
+    assert e.foot_position_m[0] == pytest.approx(truth.foot_position_m[0] - cog, abs=1e-3)
+    # §5.3.2 gives a nominal 0.4 m virtual leg; this geometry stands at 0.43 m
+    assert e.virtual_leg_length_m == pytest.approx(
+        float(np.hypot(*(truth.foot_position_m[0] - cog))), abs=1e-3)
     assert e.spring_displacement_m == pytest.approx([0.0, 0.0], abs=1e-12)

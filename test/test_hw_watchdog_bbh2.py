@@ -1,0 +1,77 @@
+"""kill -9 of the controller while BBH2 hops in lock-step (issue 5 acceptance).
+
+The demo graph (sim -> hw -> estimator -> controller -> hw -> sim, recorder)
+runs self-excited hopping at S = 0.03 (§5.2.3, lift-off every cycle).  Once
+the robot has hopped, the controller process is killed.  The bag must show:
+the valves at null within 3 control periods of the last command, the
+watchdog fault latched in /diagnostics, the simulator running to the end,
+and every period recorded.
+"""
+import signal
+
+import numpy as np
+import pytest
+
+from conftest import INSTALL, REPO
+from hw_harness import Probe, diag_values
+
+DOMAIN = 162
+DURATION_S = 5.0
+SATURATION = 0.03              # §5.2.3: hops every cycle on the full model (README "Scenarios")
+KILL_PERIOD = 4000             # 2 s after engagement at 2.0 s: well into hopping
+WATCHDOG_PERIODS = 3           # config/bbh2.yaml bbh_hw watchdog default (issue 5)
+TAIL = 20                      # periods the recorder may still have in flight at the end
+
+
+def test_kill_controller_while_bbh2_hops(tmp_path):
+    from bbh_tools import scenarios
+    from bbh_tools.bag import read_recording
+    from bbh_tools.graph import GraphError, run_graph
+    sc = scenarios.load(REPO, 'bbh2_self_excited')
+    sc.overlay['bbh_sim']['ros__parameters']['duration_s'] = DURATION_S
+    nodes, topics, wait_for = scenarios.GRAPHS[sc.graph]
+    topics = tuple(topics) + (('/bbh/daq/sample', 'bbh_msgs/msg/DaqSample'),
+                              ('/bbh/daq/command', 'bbh_msgs/msg/DaqCommand'))
+    probe = Probe(DOMAIN)
+    probe.watch_valve_commands()
+    killed = {}
+
+    def kill_when_hopping(graph, stage):
+        if stage == 'started':
+            seen = probe.wait_for_command(lambda m: m.period_index >= KILL_PERIOD, timeout_s=900)
+            graph.kill('controller', signal.SIGKILL)
+            killed['seen'] = seen.period_index
+    try:
+        with pytest.raises(GraphError, match=r"nodes failed: \{'controller': -9\}"):
+            run_graph(INSTALL, sc.params, tmp_path, DOMAIN, nodes, topics, wait_for,
+                      overlay=sc.overlay_text(SATURATION), probe=kill_when_hopping)
+    finally:
+        probe.close()
+    bag = tmp_path / 'bag'
+    data = read_recording(bag, topics=['/bbh/daq/sample', '/bbh/daq/command', '/diagnostics',
+                                       '/bbh/sim/body_truth'])
+    n = int(round(DURATION_S / 1e-3))
+    # the simulator ran to the end and every period was recorded
+    samples = sorted({m.period_index for _, m in data['/bbh/daq/sample']})
+    assert samples[0] <= 1 and samples == list(range(samples[0], len(samples) + samples[0]))
+    assert samples[-1] >= n - TAIL
+    # it was hopping when the controller died: a foot left the ground before the kill
+    airborne = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+                for _, m in data['/bbh/sim/body_truth'] if not all(m.in_contact)]
+    assert any(2.0 < t < killed['seen'] * 1e-3 for t in airborne)
+    # the watchdog names the last command it received; valves null from 3 periods after it
+    diags = [diag_values(m)['bbh_hw: io'] for _, m in data['/diagnostics']]
+    faulted = [d for d in diags if d['fault']]
+    assert faulted and 'watchdog' in faulted[0]['fault']
+    j = int(faulted[0]['fault_period']) - WATCHDOG_PERIODS - 1
+    assert killed['seen'] <= j < killed['seen'] + 200
+    volts = {m.period_index: np.asarray(m.analog_out_v) for _, m in data['/bbh/daq/command']}
+    assert np.any(volts[j] != 0.0)
+    for k in range(j + 1, j + WATCHDOG_PERIODS + 1):
+        assert np.array_equal(volts[k], volts[j])            # held, not yet tripped
+    after = [k for k in volts if k > j + WATCHDOG_PERIODS]
+    assert len(after) >= n - TAIL - j - WATCHDOG_PERIODS - 1
+    assert all(np.all(volts[k] == 0.0) for k in after)
+    # latched to the end of the run
+    assert diags[-1]['fault'] == faulted[0]['fault']
+    assert int(diags[-1]['period_index']) >= n - 1000
