@@ -10,7 +10,6 @@ and every period recorded.
 import signal
 
 import numpy as np
-import pytest
 
 from conftest import INSTALL, REPO
 from hw_harness import Probe, diag_values
@@ -26,7 +25,7 @@ TAIL = 20                      # periods the recorder may still have in flight a
 def test_kill_controller_while_bbh2_hops(tmp_path):
     from bbh_tools import scenarios
     from bbh_tools.bag import read_recording
-    from bbh_tools.graph import GraphError, run_graph
+    from bbh_tools.graph import run_graph
     sc = scenarios.load(REPO, 'bbh2_self_excited')
     sc.overlay['bbh_sim']['ros__parameters']['duration_s'] = DURATION_S
     nodes, topics, wait_for = scenarios.GRAPHS[sc.graph]
@@ -42,12 +41,10 @@ def test_kill_controller_while_bbh2_hops(tmp_path):
             graph.kill('controller', signal.SIGKILL)
             killed['seen'] = seen.period_index
     try:
-        with pytest.raises(GraphError, match=r"nodes failed: \{'controller': -9\}"):
-            run_graph(INSTALL, sc.params, tmp_path, DOMAIN, nodes, topics, wait_for,
-                      overlay=sc.overlay_text(SATURATION), probe=kill_when_hopping)
+        bag = run_graph(INSTALL, sc.params, tmp_path, DOMAIN, nodes, topics, wait_for,
+                        overlay=sc.overlay_text(SATURATION), probe=kill_when_hopping)
     finally:
         probe.close()
-    bag = tmp_path / 'bag'
     data = read_recording(bag, topics=['/bbh/daq/sample', '/bbh/daq/command', '/diagnostics',
                                        '/bbh/sim/body_truth'])
     n = int(round(DURATION_S / 1e-3))

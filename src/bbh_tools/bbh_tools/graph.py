@@ -83,6 +83,7 @@ class Graph:
     domain_id: int
     procs: dict[str, subprocess.Popen] = field(default_factory=dict)
     env: dict[str, str] | None = None       # every node's environment; None = node_environment()
+    killed: set[str] = field(default_factory=set)   # roles killed on purpose (fault injection)
 
     def start(self, role: str, extra_params: dict[str, str] | None = None,
               env: dict[str, str] | None = None) -> subprocess.Popen:
@@ -114,6 +115,8 @@ class Graph:
                              f'{self.log(role)[-2000:]}') from None
 
     def kill(self, role: str, sig: int = signal.SIGKILL) -> None:
+        """Send ``sig`` to a role on purpose: the run then carries on without it."""
+        self.killed.add(role)
         proc = self.procs[role]
         if proc.poll() is None:
             proc.send_signal(sig)
@@ -200,7 +203,7 @@ def _wait_sim(graph: Graph, timeout_s: float, poll_s: float = 0.2) -> int:
         except subprocess.TimeoutExpired:
             pass
         dead = {r: p.poll() for r, p in graph.procs.items()
-                if r != 'sim' and p.poll() not in (None, 0)}
+                if r != 'sim' and r not in graph.killed and p.poll() not in (None, 0)}
         if dead:
             raise GraphError(f'nodes failed before the simulator finished: {dead}\n' + '\n'.join(
                 f'--- {r}\n{graph.log(r)[-1500:]}' for r in dead))
@@ -264,7 +267,8 @@ def run_graph(install_dir: pathlib.Path, params_files: list[pathlib.Path],
         shutil.copy(f, bag_dir / ('params.yaml' if f == files[0] else f.name))
     if code != 0:
         raise GraphError(f'simulator exited with {code}:\n{graph.log("sim")[-3000:]}')
-    bad = {r: c for r, c in codes.items() if r != 'sim' and c not in (0, -signal.SIGINT)}
+    bad = {r: c for r, c in codes.items()
+           if r != 'sim' and r not in graph.killed and c not in (0, -signal.SIGINT)}
     if bad:
         raise GraphError(f'nodes failed: {bad}\n' + '\n'.join(
             f'--- {r}\n{graph.log(r)[-1500:]}' for r in bad))
