@@ -246,12 +246,22 @@ def format_report(report: dict[str, Any]) -> str:
         lines.append(f'  round trip sample -> command: {_fmt(g["round_trip_us"])} us; '
                      f'per hop beyond hw + controller CPU: {_fmt(g["hop_us_beyond_node_cpu"])} us '
                      f'({N_HOPS} hops)')
+    rt = report.get('realtime')
+    if rt is not None:
+        from bbh_tools.rt_jitter import format_report as format_realtime
+        lines += ['', f'real-time mode: FAILED: {rt["error"]}' if 'error' in rt
+                  else format_realtime(rt)]
     return '\n'.join(lines)
 
 
 def run(params_file: pathlib.Path, duration_s: float, graph_duration_s: float,
-        executors: list[str], domain_id: int, install_dir: pathlib.Path) -> dict[str, Any]:
-    """Every measurement of one bench run, as a JSON-able dict."""
+        executors: list[str], domain_id: int, install_dir: pathlib.Path,
+        realtime_s: float = 0.0) -> dict[str, Any]:
+    """Every measurement of one bench run, as a JSON-able dict.
+
+    ``realtime_s`` > 0 adds a real-time-paced run (wall clock = sim time) of that
+    length with its loop jitter and overruns (:mod:`bbh_tools.rt_jitter`).
+    """
     from bbh_tools.graph import GraphError
     report: dict[str, Any] = {'params': str(params_file), 'cores': os.cpu_count(),
                               'load_average': [round(x, 2) for x in os.getloadavg()]}
@@ -264,6 +274,14 @@ def run(params_file: pathlib.Path, duration_s: float, graph_duration_s: float,
                                                    domain_id, ex, pathlib.Path(tmp)))
             except (GraphError, RuntimeError) as exc:
                 report['graph'].append({'executor': ex, 'error': str(exc)[-2000:]})
+        if realtime_s > 0.0:
+            from bbh_tools.rt_jitter import run_rt_jitter
+            try:
+                report['realtime'] = run_rt_jitter(install_dir, params_file,
+                                                   pathlib.Path(tmp) / 'realtime', domain_id,
+                                                   realtime_s)
+            except (GraphError, RuntimeError, ValueError) as exc:
+                report['realtime'] = {'error': str(exc)[-2000:]}
     report['load_average_end'] = [round(x, 2) for x in os.getloadavg()]
     return report
 
@@ -282,8 +300,13 @@ def main(argv: list[str] | None = None) -> int:
                              '(empty: no graph); default %(default)s')
     parser.add_argument('--domain', type=int, default=DEFAULT_DOMAIN, help='ROS_DOMAIN_ID')
     parser.add_argument('--install', type=pathlib.Path, default=ROOT / 'install')
+    parser.add_argument('--realtime-s', type=float, default=60.0,
+                        help='length of the real-time-paced jitter run [s]; 0 skips it '
+                             '(default %(default)s)')
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     args = parser.parse_args(argv)
+    if not args.realtime_s >= 0.0:
+        parser.error(f'--realtime-s: must be >= 0, got {args.realtime_s}')
     executors = [e for e in args.executors.split(',') if e]
     for e in executors:
         if e not in EXECUTORS:
@@ -292,12 +315,13 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f'--params: {args.params} does not exist')
     try:
         report = run(args.params, args.duration_s, args.graph_duration_s, executors,
-                     args.domain, args.install)
+                     args.domain, args.install, args.realtime_s)
     except ValueError as exc:          # ParamsError, an unknown rig or controller
         print(f'[bbh] error: {exc}', file=sys.stderr)
         return 2
     print(json.dumps(report, indent=2) if args.json else format_report(report))
-    return 1 if any('error' in g for g in report['graph']) else 0
+    failed = any('error' in g for g in report['graph']) or 'error' in report.get('realtime', {})
+    return 1 if failed else 0
 
 
 if __name__ == '__main__':

@@ -12,7 +12,7 @@ BBH1 = REPO / 'config' / 'bbh1.yaml'
 
 def test_json_report_has_every_stage_and_consistent_figures(capsys):
     code = bench.main(['--params', str(BBH1), '--duration-s', '0.2', '--executors', '',
-                       '--json'])
+                       '--realtime-s', '0', '--json'])
     assert code == 0
     report = json.loads(capsys.readouterr().out)
     ip = report['in_process']
@@ -22,7 +22,7 @@ def test_json_report_has_every_stage_and_consistent_figures(capsys):
     assert set(ip['stage_us']) == {'plant_integration', 'ground_truth_snapshot',
                                    'sensor_emulation', 'calibration', 'controller'}
     assert all(v > 0.0 for v in ip['stage_us'].values())
-    assert report['graph'] == []
+    assert report['graph'] == [] and 'realtime' not in report
 
 
 def test_unknown_executor_and_missing_params_are_named(capsys, tmp_path):
@@ -32,6 +32,9 @@ def test_unknown_executor_and_missing_params_are_named(capsys, tmp_path):
     with pytest.raises(SystemExit):
         bench.main(['--params', str(tmp_path / 'none.yaml')])
     assert 'none.yaml does not exist' in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        bench.main(['--realtime-s', '-1'])
+    assert '--realtime-s: must be >= 0, got -1' in capsys.readouterr().err
 
 
 def test_executor_choice_is_one_environment_variable(monkeypatch):
