@@ -8,6 +8,12 @@ One run measures, side by side on the same machine load:
 2. the cost per control period of each stage of that loop (plant
    integration, ground-truth snapshot, sensor emulation, calibration,
    controller), from a second, instrumented pass over the same stages;
+2b. the same two figures for **in-process BBH2 planar hopping**: the
+   estimator chain ``./bbh demo`` runs (:class:`bbh_core.hopper_loop.HopperLoop`:
+   plant, sensors, hw calibration and safety, estimator, ``self_excited``
+   controller, logging) on the ``planar`` rig, over repeated episodes from
+   the drop that end before the robot, which has no balance controller,
+   tips over (see :func:`bench_hopping`);
 3. the **ROS graph in lock-step** (sim, hw, controller and recorder, each in
    its own process, started by :mod:`bbh_tools.graph`), once per executor
    (``BBH_EXECUTOR``, see :func:`bbh_tools.node_support.make_executor`):
@@ -27,6 +33,7 @@ from __future__ import annotations
 import argparse
 import importlib.metadata
 import json
+import math
 import os
 import pathlib
 import re
@@ -129,6 +136,99 @@ def bench_in_process(params_file: pathlib.Path, duration_s: float) -> dict[str, 
             'stage_us': {k: v / n / 1e3 for k, v in stages.items()}}
 
 
+# --------------------------------------------------------------------------- BBH2 hopping
+
+HOPPING_SCENARIO = 'bbh2_self_excited'   # what ./bbh demo runs (params files, controller)
+HOPPING_EPISODE_S = 0.6
+
+
+def hopping_loop(root: pathlib.Path, scenario: str = HOPPING_SCENARIO):
+    """A fresh :class:`~bbh_core.hopper_loop.HopperLoop` of ``scenario`` on the planar rig.
+
+    The params files, controller (``self_excited``), estimator and hw values
+    are the scenario's (``./bbh demo``), with three changes for the planar
+    rig: ``robot.rig: planar``; ``ground.friction_coefficient: 0.8`` (the
+    value config/bbh2.yaml gives for the planar rig: the frictionless feet of
+    the vertical rig slide away and the robot falls at 0.44 s); and
+    ``self_excited.engage_s`` / ``bias_window_s`` back to the 0 of
+    config/controllers_bbh2.yaml (the scenario stands for 2 s first, which
+    the planar robot does not survive), so it hops from the first touchdown.
+    """
+    from bbh_core.hopper_loop import HopperLoop
+    from bbh_core.params import RobotParams, is_robot_key
+    from bbh_tools import scenarios
+    sc = scenarios.load(root, scenario)
+    sim = sc.node_values('bbh_sim')
+    values = {k: v for k, v in sim.items() if is_robot_key(k)}
+    values['robot.rig'] = 'planar'
+    values['ground.friction_coefficient'] = 0.8
+    robot = RobotParams.from_values(values)
+    ctrl = sc.node_values('bbh_controller')
+    ctrl['self_excited.engage_s'] = 0.0
+    ctrl['self_excited.bias_window_s'] = 0.0
+    est = sc.node_values('bbh_estimator')
+    return HopperLoop(robot, ctrl, est, sc.node_values('bbh_hw'), ctrl['controller'],
+                      settle_s=float(sim.get('settle_s', 0.0)),
+                      use_imu=bool(est.get('use_imu', False)))
+
+
+def bench_hopping(root: pathlib.Path, duration_s: float,
+                  episode_s: float = HOPPING_EPISODE_S) -> dict[str, Any]:
+    """Real-time factor and per-stage cost of in-process BBH2 planar hopping.
+
+    The planar robot has no balance controller (§5.3), so it pitches over:
+    with the configuration of :func:`hopping_loop` it drops 5 mm, lands,
+    lifts off at about 0.28 s, lands again at 0.38 s and lifts off at 0.6 s
+    with the body pitched about 0.5 rad; it falls (hip on the ground) at
+    0.96 s.  Each episode is therefore ``episode_s`` = 0.6 s from the drop on
+    a fresh loop, repeated until ``duration_s`` of sim time; only the loop is
+    timed (building the objects is not).  ``state`` reports what was timed:
+    the worst body pitch, the lowest hip height, the estimator's lift-offs
+    and the share of periods with both feet on the ground.
+
+    :returns: ``real_time_factor``, ``wall_s``, ``sim_s``, ``episodes``,
+        ``stage_us`` (mean wall time per period of each stage [us]) and ``state``.
+    """
+    from bbh_core.hopper_loop import STAGES
+    loop = hopping_loop(root)
+    t0 = time.perf_counter()
+    loop.run(episode_s)                                    # warm-up: numba caches, imports
+    warmup_s = time.perf_counter() - t0
+    n = int(round(episode_s / loop.dt_s))
+    episodes = max(1, int(math.ceil(duration_s / episode_s - 1e-9)))
+    wall = 0.0
+    for _ in range(episodes):
+        loop = hopping_loop(root)
+        loop.start_log(n)
+        step = loop.step
+        t0 = time.perf_counter()
+        for _ in range(n):
+            step()
+        wall += time.perf_counter() - t0
+    stage_ns = np.zeros(len(STAGES))
+    pitch, height, hops, contact = [], [], [], []
+    clock = time.perf_counter_ns
+    for _ in range(episodes):
+        loop = hopping_loop(root)
+        loop.start_log(n)
+        for _ in range(n):
+            loop.step(stage_ns, clock)
+        tr = loop.log
+        pitch.append(float(np.abs(tr.body_pose[:, 2]).max()))
+        height.append(float(tr.body_pose[:, 1].min()))
+        hops.append(int(tr.hop_count[-1]))
+        contact.append(float(tr.in_contact.all(axis=1).mean()))
+    sim = episodes * n * loop.dt_s
+    return {'robot': loop.robot.name, 'rig': loop.robot.rig.kind,
+            'controller': loop.switcher.active_name, 'sim_s': sim, 'wall_s': wall,
+            'real_time_factor': sim / wall, 'warmup_s': warmup_s, 'episodes': episodes,
+            'episode_s': n * loop.dt_s,
+            'stage_us': {k: v / (episodes * n) / 1e3 for k, v in zip(STAGES, stage_ns)},
+            'state': {'max_abs_pitch_rad': max(pitch), 'min_hip_height_m': min(height),
+                      'lift_offs_per_episode': min(hops),
+                      'both_feet_down_fraction': float(np.mean(contact)), 'fell': False}}
+
+
 # --------------------------------------------------------------------------- ROS graph
 
 def _cpu_s(pid: int) -> float:
@@ -228,6 +328,28 @@ def format_report(report: dict[str, Any]) -> str:
              '  cost per control period [us]:']
     for k, v in ip['stage_us'].items():
         lines.append(f'    {k:28s} {_fmt(v, 2):>9s}')
+    hp = report.get('in_process_hopping')
+    if hp is not None:
+        if 'error' in hp:
+            lines += ['', f'in-process BBH2 planar hopping: FAILED: {hp["error"]}']
+        else:
+            st = hp['state']
+            lines += ['', f'in-process BBH2 planar hopping ({hp["controller"]}, estimator chain): '
+                          f'{_fmt(hp["real_time_factor"])}x real time '
+                          f'({hp["sim_s"]:g} s sim in {hp["wall_s"]:.3f} s, {hp["episodes"]} '
+                          f'episodes of {hp["episode_s"]:g} s from the drop; warm-up '
+                          f'{hp["warmup_s"]:.2f} s)',
+                      f'  timed state: {st["lift_offs_per_episode"]} lift-offs per episode, '
+                      f'both feet down {100 * st["both_feet_down_fraction"]:.0f} % of periods, '
+                      f'|pitch| <= {st["max_abs_pitch_rad"]:.2f} rad, hip >= '
+                      f'{st["min_hip_height_m"]:.3f} m, no fall',
+                      '  side by side, real-time factor: '
+                      f'BBH1 bench loop {_fmt(ip["real_time_factor"])}x, '
+                      f'BBH2 planar hopping {_fmt(hp["real_time_factor"])}x',
+                      '  cost per control period [us]:']
+            for k, v in hp['stage_us'].items():
+                lines.append(f'    {k:28s} {_fmt(v, 2):>9s}')
+            lines.append(f'    {"sum":28s} {_fmt(sum(hp["stage_us"].values()), 2):>9s}')
     for g in report['graph']:
         if 'error' in g:
             lines += ['', f'ROS graph ({g["executor"]}): FAILED: {g["error"]}']
@@ -256,16 +378,23 @@ def format_report(report: dict[str, Any]) -> str:
 
 def run(params_file: pathlib.Path, duration_s: float, graph_duration_s: float,
         executors: list[str], domain_id: int, install_dir: pathlib.Path,
-        realtime_s: float = 0.0) -> dict[str, Any]:
+        realtime_s: float = 0.0, hopping: bool = True) -> dict[str, Any]:
     """Every measurement of one bench run, as a JSON-able dict.
 
     ``realtime_s`` > 0 adds a real-time-paced run (wall clock = sim time) of that
     length with its loop jitter and overruns (:mod:`bbh_tools.rt_jitter`).
+    ``hopping`` adds the in-process BBH2 planar hopping figure (:func:`bench_hopping`).
     """
     from bbh_tools.graph import GraphError
     report: dict[str, Any] = {'params': str(params_file), 'cores': os.cpu_count(),
                               'load_average': [round(x, 2) for x in os.getloadavg()]}
     report['in_process'] = bench_in_process(params_file, duration_s)
+    if hopping:
+        from bbh_core.plant import PlantDivergedError
+        try:
+            report['in_process_hopping'] = bench_hopping(ROOT, duration_s)
+        except PlantDivergedError as exc:       # a fall must not be what is timed
+            report['in_process_hopping'] = {'error': str(exc)}
     report['graph'] = []
     with tempfile.TemporaryDirectory(prefix='bbh-bench-') as tmp:
         for ex in executors:
@@ -303,8 +432,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--realtime-s', type=float, default=60.0,
                         help='length of the real-time-paced jitter run [s]; 0 skips it '
                              '(default %(default)s)')
+    parser.add_argument('--no-graph', action='store_true',
+                        help='in-process figures only: no ROS graph and no real-time run')
+    parser.add_argument('--no-hopping', action='store_true',
+                        help='skip the in-process BBH2 planar hopping figure')
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     args = parser.parse_args(argv)
+    if args.no_graph:
+        args.executors, args.realtime_s = '', 0.0
     if not args.realtime_s >= 0.0:
         parser.error(f'--realtime-s: must be >= 0, got {args.realtime_s}')
     executors = [e for e in args.executors.split(',') if e]
@@ -315,12 +450,13 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f'--params: {args.params} does not exist')
     try:
         report = run(args.params, args.duration_s, args.graph_duration_s, executors,
-                     args.domain, args.install, args.realtime_s)
+                     args.domain, args.install, args.realtime_s, not args.no_hopping)
     except ValueError as exc:          # ParamsError, an unknown rig or controller
         print(f'[bbh] error: {exc}', file=sys.stderr)
         return 2
     print(json.dumps(report, indent=2) if args.json else format_report(report))
-    failed = any('error' in g for g in report['graph']) or 'error' in report.get('realtime', {})
+    failed = any('error' in g for g in report['graph']) or 'error' in report.get('realtime', {}) \
+        or 'error' in report.get('in_process_hopping', {})
     return 1 if failed else 0
 
 
