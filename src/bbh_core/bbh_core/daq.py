@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._jit import njit
 from .params import RobotParams
 
 
@@ -24,6 +25,61 @@ def quantise(volts: np.ndarray, bits: int, range_v: float) -> np.ndarray:
     lsb = 2.0 * range_v / (1 << bits)
     clipped = np.clip(volts, -range_v, range_v - lsb)
     return np.round(clipped / lsb) * lsb
+
+
+@njit
+def _clip_quantise(values, lsb, low_v, high_v, out) -> None:
+    """``out[i]`` = :func:`quantise` of ``values[i]`` with the clip range [low_v, high_v]."""
+    for i in range(values.shape[0]):
+        v = values[i]
+        if v < low_v:
+            v = low_v
+        elif v > high_v:
+            v = high_v
+        out[i] = np.rint(v / lsb) * lsb
+
+
+@njit
+def _analog_inputs(y, p, pot_ch, p_ch, pot_volts_per_m, pot_limit_v, pa_per_v, p_max_v,
+                   lsb, low_v, high_v, out) -> None:
+    """ADC sample into ``out`` (zeros on entry): the array operations of
+    :meth:`SensorEmulator.analog_inputs_v`, element by element."""
+    for i in range(pot_ch.shape[0]):
+        v = y[i] * pot_volts_per_m
+        if v < -pot_limit_v:
+            v = -pot_limit_v
+        elif v > pot_limit_v:
+            v = pot_limit_v
+        out[pot_ch[i]] = v
+    for i in range(p_ch.shape[0]):
+        v = p[i] / pa_per_v
+        if v < 0.0:
+            v = 0.0
+        elif v > p_max_v:
+            v = p_max_v
+        out[p_ch[i]] = v
+    _clip_quantise(out, lsb, low_v, high_v, out)
+
+
+@njit
+def _dac_outputs(drive, volts_per_drive, dither_v, limit_v, valve_ch, lsb, low_v, high_v,
+                 out) -> None:
+    """DAC voltages into ``out`` (zeros on entry): the array operations of
+    :meth:`Calibration.drive_to_outputs_v` for a scalar dither."""
+    for i in range(valve_ch.shape[0]):
+        v = drive[i] * volts_per_drive + dither_v
+        if v < -limit_v:
+            v = -limit_v
+        elif v > limit_v:
+            v = limit_v
+        out[valve_ch[i]] = v
+    _clip_quantise(out, lsb, low_v, high_v, out)
+
+
+def _converter(daq) -> tuple[float, float, float]:
+    """(LSB, low clip, high clip) [V] of the converter, as :func:`quantise` computes them."""
+    lsb = 2.0 * daq.converter_range_v / (1 << daq.converter_bits)
+    return lsb, -daq.converter_range_v, daq.converter_range_v - lsb
 
 
 @dataclass(frozen=True)
@@ -51,6 +107,11 @@ class SensorEmulator:
         self._pot_limit_v = 0.5 * s.pot_range_m * s.pot_volts_per_m
         self._analog = np.zeros(d.analog_in_channels)
         self._counts = np.zeros(d.encoder_channels, dtype=np.uint32)
+        self._adc = _converter(d)
+        mech = robot.mechanism
+        self._enc_ch = list(mech.encoder_joint_channels) if mech is not None else []
+        self._counts_per_rad = (s.encoder_counts_per_rev, 2.0 * math.pi)
+        self._wrap = 1 << d.encoder_bits
 
     def analog_inputs_v(self, piston_position_m, piston_pressure_pa: np.ndarray | None = None
                         ) -> np.ndarray:
@@ -63,10 +124,17 @@ class SensorEmulator:
             snap = piston_position_m
             piston_position_m, piston_pressure_pa = snap.piston_position_m, snap.piston_pressure_pa
         s, d = self.robot.sensors, self.robot.daq
+        y = np.asarray(piston_position_m, dtype=float)
+        p = np.asarray(piston_pressure_pa, dtype=float)
         a = np.zeros(d.analog_in_channels)
-        a[self._pot_ch] = np.clip(piston_position_m * s.pot_volts_per_m, -self._pot_limit_v,
+        if y.shape == self._pot_ch.shape and p.shape == self._p_ch.shape:
+            _analog_inputs(y, p, self._pot_ch, self._p_ch, s.pot_volts_per_m,
+                           self._pot_limit_v, s.pressure_pa_per_v, s.pressure_max_v,
+                           *self._adc, a)
+            return a
+        a[self._pot_ch] = np.clip(y * s.pot_volts_per_m, -self._pot_limit_v,
                                   self._pot_limit_v)
-        a[self._p_ch] = np.clip(piston_pressure_pa / s.pressure_pa_per_v, 0.0, s.pressure_max_v)
+        a[self._p_ch] = np.clip(p / s.pressure_pa_per_v, 0.0, s.pressure_max_v)
         return quantise(a, d.converter_bits, d.converter_range_v)
 
     def encoder_counts(self, snapshot=None) -> np.ndarray:
@@ -82,11 +150,14 @@ class SensorEmulator:
         if snapshot is None or mech is None or not mech.encoder_joints \
                 or snapshot.heel_angle_rad is None:
             return self._counts.copy()
-        cpr = self.robot.sensors.encoder_counts_per_rev
-        wrap = 1 << self.robot.daq.encoder_bits
+        cpr, two_pi = self._counts_per_rad
+        wrap = self._wrap
         counts = self._counts.copy()
-        raw = np.round(np.asarray(snapshot.heel_angle_rad) * cpr / (2.0 * math.pi)).astype(np.int64)
-        counts[list(mech.encoder_joint_channels)] = np.mod(raw, wrap).astype(np.uint32)
+        angles = np.asarray(snapshot.heel_angle_rad, dtype=float).tolist()
+        if len(angles) != len(self._enc_ch):
+            raise ValueError(f'{len(angles)} encoder angles for channels {self._enc_ch}')
+        for ch, a in zip(self._enc_ch, angles):
+            counts[ch] = round(a * cpr / two_pi) % wrap        # round half to even, as np.round
         return counts
 
 
@@ -109,6 +180,7 @@ class Calibration:
         self.volts_per_unit_drive = valve.rated_current_a / valve.motor_controller_gain_a_per_v
         self.output_limit_v = valve.input_limit_v
         self.n_actuators = len(robot.actuators)
+        self._dac = _converter(d)
 
     def to_si(self, analog_in_v: np.ndarray) -> MeasuredState:
         """Convert one ADC sample, shape (analog_in_channels,), to SI."""
@@ -153,9 +225,13 @@ class Calibration:
         for name, value in zip(self.robot.actuator_names, d):
             if not math.isfinite(value):
                 raise CommandRejected(f'valve command for {name!r} is {value!r}; valve set to null')
+        out = self.null_outputs_v()
+        if isinstance(dither_v, float) and len(self._valve_ch) == len(d):
+            _dac_outputs(d, self.volts_per_unit_drive, dither_v, self.output_limit_v,
+                         self._valve_ch, *self._dac, out)
+            return out
         volts = d * self.volts_per_unit_drive + dither_v
         volts = np.clip(volts, -self.output_limit_v, self.output_limit_v)
-        out = self.null_outputs_v()
         out[self._valve_ch] = volts
         dq = self.robot.daq
         return quantise(out, dq.converter_bits, dq.converter_range_v)

@@ -44,18 +44,27 @@ class EncoderDecoder:
         self.channels = np.asarray(channels, dtype=int)
         self.bits = int(bits)
         self.rad_per_count = 1.0 / counts_per_rad(counts_per_rev)
-        self._raw_last: np.ndarray | None = None
+        self._channel_list = self.channels.tolist()
+        self._raw_last: list[int] | None = None
         self._count = np.zeros(self.channels.size, dtype=np.int64)
+        self._count_list = [0] * self.channels.size
         self.offset_rad = np.zeros(self.channels.size)
 
     def update(self, raw_counts) -> np.ndarray:
         """Take one sample of every counter, shape (encoder_channels,); return angles [rad]."""
-        raw = np.asarray(raw_counts, dtype=np.int64)[self.channels] % (1 << self.bits)
+        modulus = 1 << self.bits
+        half = modulus >> 1
+        raw = [int(raw_counts[c]) % modulus for c in self._channel_list]
         if self._raw_last is None:
-            self._count = raw.copy()
-        else:
-            self._count = self._count + wrap_delta(raw, self._raw_last, self.bits)
+            count = raw
+        else:                                   # wrap_delta, per channel in Python ints
+            count = []
+            for now, before, total in zip(raw, self._raw_last, self._count_list):
+                d = (now - before) % modulus
+                count.append(total + (d - modulus if d >= half else d))
         self._raw_last = raw
+        self._count_list = count
+        self._count = np.array(count, dtype=np.int64)
         return self.angles_rad()
 
     def angles_rad(self) -> np.ndarray:

@@ -577,6 +577,15 @@ class RobotPlant:
         self._base_idx = np.array([max(k, 0) for k in self._base_dof], dtype=np.int64)
         self.joint_names = self.tree.joint_names[sum(free):]
         self._encoder_idx = [self.joint_names.index(j) for j in mech.encoder_joints]
+        # snapshot(): indices into y of the base pose / velocity, joints and encoder joints
+        self._all_base_free = bool(self._base_free.all())
+        self._base_vel_idx = self._base_idx + self.n
+        js = self._joint_slice
+        self._joint_q_idx = np.arange(js.start, self.n)
+        self._joint_qd_idx = self._joint_q_idx + self.n
+        self._encoder_q_idx = self._joint_q_idx[self._encoder_idx]
+        self._pinned = bool(self.ground[G_PINNED] > 0.5)
+        self._pinned_contact = np.ones(len(mech.feet), dtype=bool)
         self._act_out = np.zeros((self.na, N_ACT_OUT))
         self._spring_out = np.zeros((len(mech.springs), 2))
         self._foot_out = np.zeros((len(mech.feet), 6))
@@ -734,27 +743,32 @@ class RobotPlant:
         return e
 
     def snapshot(self):
-        """Ground truth at the current time (copies); see :class:`bbh_core.plant.PlantSnapshot`."""
+        """Ground truth at the current time (copies); see :class:`bbh_core.plant.PlantSnapshot`.
+
+        Every array is a fresh copy of the plant's outputs (the per-actuator
+        ones are rows of one transposed copy of the output table).
+        """
         self._evaluate()
-        o = self._act_out
-        n = self.n
-        q, qd = self.y[:n], self.y[n:2 * n]
-        js = self._joint_slice
-        vel = np.where(self._base_free, qd[self._base_idx], 0.0)
+        o = self._act_out.T.copy()
+        y = self.y
+        q_base = y[self._base_idx]
+        body_pose = q_base if self._all_base_free else \
+            np.where(self._base_free, q_base, self.tree.q_lock[:3])
+        vel = y[self._base_vel_idx]
+        if not self._all_base_free:
+            vel = np.where(self._base_free, vel, 0.0)
         energy = dict(zip(ENERGY_TERMS, self._energy.tolist()))
         energy['total'] = float(self._energy.sum())
+        feet = self._foot_out
         return _snapshot_class()(
-            self.time_s, o[:, O_Y].copy(), o[:, O_V].copy(), o[:, O_X].copy(),
-            o[:, O_PV].copy(), o[:, O_PC].copy(), o[:, O_QV].copy(), o[:, O_FF].copy(),
-            o[:, O_FH].copy(), self.backlash_a.copy(),
-            body_pose=np.where(self._base_free, q[self._base_idx], self.tree.q_lock[:3]),
-            body_velocity=vel, joint_names=self.joint_names,
-            joint_position=q[js].copy(), joint_velocity=qd[js].copy(),
+            self.time_s, o[O_Y], o[O_V], o[O_X], o[O_PV], o[O_PC], o[O_QV], o[O_FF], o[O_FH],
+            self.backlash_a.copy(),
+            body_pose=body_pose, body_velocity=vel, joint_names=self.joint_names,
+            joint_position=y[self._joint_q_idx], joint_velocity=y[self._joint_qd_idx],
             spring_extension_m=self._spring_out[:, 0].copy() if len(self._spring_out) else None,
-            heel_angle_rad=q[js][self._encoder_idx].copy() if self._encoder_idx else None,
-            contact_force_n=self._foot_out[:, 4:6].copy(),
-            foot_position_m=self._foot_out[:, 0:2].copy(),
-            in_contact=(self._foot_out[:, 1] < 0.0) | (self.ground[G_PINNED] > 0.5),
+            heel_angle_rad=y[self._encoder_q_idx] if self._encoder_idx else None,
+            contact_force_n=feet[:, 4:6].copy(), foot_position_m=feet[:, 0:2].copy(),
+            in_contact=self._pinned_contact.copy() if self._pinned else feet[:, 1] < 0.0,
             energy_j=energy)
 
     def link_segments(self) -> list:

@@ -195,10 +195,19 @@ class SafetySupervisor:
         edge = self.limits.half_stroke_m - self.limits.soft_limit_margin_m
         y = np.asarray(piston_position_m, dtype=float)
         d = np.array(drive, dtype=float)
-        into_end = ((y >= edge) & (d > 0.0)) | ((y <= -edge) & (d < 0.0))
-        if into_end.any():
-            self.counters.soft_limit_refusals += int(into_end.sum())
-            d[into_end] = 0.0
+        if y.shape != d.shape:                       # broadcasting, as the array form
+            into_end = ((y >= edge) & (d > 0.0)) | ((y <= -edge) & (d < 0.0))
+            if into_end.any():
+                self.counters.soft_limit_refusals += int(into_end.sum())
+                d[into_end] = 0.0
+            return d
+        refused = 0
+        for i, (yi, di) in enumerate(zip(y.tolist(), d.tolist())):
+            if (yi >= edge and di > 0.0) or (yi <= -edge and di < 0.0):
+                d[i] = 0.0
+                refused += 1
+        if refused:
+            self.counters.soft_limit_refusals += refused
         return d
 
 

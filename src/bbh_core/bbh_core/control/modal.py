@@ -99,6 +99,8 @@ class ModalLoop:
         self.integral_m_s = np.zeros(3)
         self.dither_t0_s: float | None = None
         self.last_modal_m = np.zeros(3)      # measured (y_a, y_r, y_hip) of the last update
+        self._kp = tuple(self.kp.tolist())   # plain floats for update()
+        self._ki = tuple(self.ki.tolist())
 
     @classmethod
     def from_values(cls, v: Mapping[str, Any], robot: RobotParams, prefix: str = 'modal',
@@ -168,24 +170,49 @@ class ModalLoop:
     def update(self, average_demand_m: float, average_feedforward: float,
                piston_position_m, t_s: float) -> np.ndarray:
         """Valve drives, shape (n_actuators,), for the average demand [m] and a drive
-        feed-forward added to the average mode (eq 5-30)."""
-        e = self._errors(average_demand_m, piston_position_m)
-        um = self.kp * e + self.ki * self.integral_m_s          # (u_a, u_r, u_hip)
-        um[0] += average_feedforward
-        raw = np.zeros(self.n)
-        dither = self._dither(t_s)
+        feed-forward added to the average mode (eq 5-30).
+
+        Plain-float arithmetic (this runs once per 1 ms period); the same
+        operations in the same order as the array form of :meth:`initialise`.
+        """
+        y = piston_position_m
+        if type(y) is not np.ndarray:
+            y = np.asarray(y, dtype=float)
+        if y.shape != (self.n,):
+            raise ValueError(f'need {self.n} piston positions, got shape {y.shape}')
         i1, i2 = self.legs
-        raw[i1] = um[0] + 0.5 * um[1] + dither
-        raw[i2] = um[0] - 0.5 * um[1] + dither
-        if self.hip is not None:
-            raw[self.hip] = um[2]
+        hip = self.hip
+        y1, y2 = float(y[i1]), float(y[i2])
+        yh = float(y[hip]) if hip is not None else 0.0
+        ya, yr = 0.5 * (y1 + y2), y1 - y2
+        self.last_modal_m = np.array([ya, yr, yh])
+        e0 = average_demand_m - ya
+        e1 = self.roll_demand_m - yr
+        e2 = self.hip_demand_m - yh if hip is not None else 0.0
+        kp0, kp1, kp2 = self._kp
+        ki0, ki1, ki2 = self._ki
+        g0, g1, g2 = self.integral_m_s.tolist()
+        u0 = kp0 * e0 + ki0 * g0 + average_feedforward           # (u_a, u_r, u_hip)
+        u1 = kp1 * e1 + ki1 * g1
+        u2 = kp2 * e2 + ki2 * g2
+        dither = self._dither(t_s)
+        r1 = u0 + 0.5 * u1 + dither
+        r2 = u0 - 0.5 * u1 + dither
         lim = self.output_limit
-        leg_sat = abs(raw[i1]) > lim or abs(raw[i2]) > lim
-        sat = np.array([leg_sat, leg_sat,
-                        self.hip is not None and abs(raw[self.hip]) > lim])
-        self.integral_m_s = np.where(sat, self.integral_m_s * self._decay,
-                                     self.integral_m_s + e * self.dt_s)
-        return np.clip(raw, -lim, lim)
+        leg_sat = abs(r1) > lim or abs(r2) > lim
+        decay, dt = self._decay, self.dt_s
+        if leg_sat:
+            g0, g1 = g0 * decay, g1 * decay
+        else:
+            g0, g1 = g0 + e0 * dt, g1 + e1 * dt
+        g2 = g2 * decay if hip is not None and abs(u2) > lim else g2 + e2 * dt
+        self.integral_m_s = np.array([g0, g1, g2])
+        raw = [0.0] * self.n
+        raw[i1] = min(max(r1, -lim), lim)
+        raw[i2] = min(max(r2, -lim), lim)
+        if hip is not None:
+            raw[hip] = min(max(u2, -lim), lim)
+        return np.array(raw)
 
     def initialise(self, last_drive, average_demand_m: float, average_feedforward: float,
                    piston_position_m, t_s: float) -> None:

@@ -11,6 +11,7 @@ equal it) and the prefix of its parameters.
 from __future__ import annotations
 
 import importlib.metadata as md
+import math
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
@@ -154,9 +155,14 @@ class ControllerSwitcher:
                 self.switches += 1
             self._pending = None
         drive = np.asarray(self.active.update(state, t_s), dtype=float)
-        if drive.shape != (self.n_actuators,) or not np.all(np.isfinite(drive)):
+        if drive.shape != (self.n_actuators,):
             raise ValueError(f'controller {self.active_name!r} returned {drive!r}; need '
                              f'{self.n_actuators} finite drives')
-        drive = np.clip(drive, -1.0, 1.0)
+        values = drive.tolist()
+        for v in values:
+            if not math.isfinite(v):
+                raise ValueError(f'controller {self.active_name!r} returned {drive!r}; need '
+                                 f'{self.n_actuators} finite drives')
+        drive = np.array([-1.0 if v < -1.0 else 1.0 if v > 1.0 else v for v in values])
         self.last_drive = drive
         return drive

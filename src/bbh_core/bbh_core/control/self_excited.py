@@ -114,9 +114,9 @@ class SelfExcitedController:
         self._forces = []
 
     def _force_n(self, state) -> float:
-        f = np.asarray(state.actuator_force_n, dtype=float)
+        f = state.actuator_force_n
         i1, i2 = self.loop.legs
-        return f[i1] + f[i2]
+        return float(f[i1]) + float(f[i2])
 
     def _engage(self, state) -> None:
         """Bias = present force (or the window mean); demand starts at the present position."""

@@ -185,6 +185,9 @@ class HopperEstimator:
         self.piston_area_m2 = np.array([a.piston_area_m2 for a in acts])
         self.annulus_area_m2 = np.array([a.annulus_area_m2 for a in acts])
         self.supply_pressure_pa = robot.supply_pressure_pa
+        self._supply_force_n = self.supply_pressure_pa * self.annulus_area_m2   # P_s A_a
+        self._leg_list = self.leg_index.tolist()
+        self._hip_xy = (float(self.hip_in_body_m[0]), float(self.hip_in_body_m[1]))
         if self.leg_kind == 'telescopic':
             leg_acts = [acts[i] for i in self.leg_index]
             missing = [a.name for a in leg_acts if a.accumulator is None]
@@ -268,18 +271,20 @@ class HopperEstimator:
                 raise ValueError(f'need {self.n_legs} heel angles, got {len(heel)}')
         else:
             heel = None
-        ok = math.isfinite(float(y.sum()) + float(p.sum()) + body_pitch_rad
-                           + (sum(heel) if heel else 0.0))
+        ys = y.tolist()
+        isfinite = math.isfinite
+        ok = isfinite(body_pitch_rad) and all(isfinite(v) for v in ys) and \
+            all(isfinite(v) for v in p.tolist()) and (not heel or all(isfinite(v) for v in heel))
         if not ok:
             raise ValueError(f'non-finite sensor reading at t={t_s}: positions {y.tolist()}, '
                              f'pressures {p.tolist()}, heel {heel}, pitch {body_pitch_rad}')
         vel = self._d_piston.update(y)
-        force = p * self.piston_area_m2 - self.supply_pressure_pa * self.annulus_area_m2  # eq 17
-        yl = [float(y[i]) for i in self.leg_index]
+        force = p * self.piston_area_m2 - self._supply_force_n        # Paper 3 eq 17
+        yl = [ys[i] for i in self._leg_list]
         phi = self.thigh_mid_rad if self.hip_crank is None else \
-            self.hip_crank.thigh_angle_rad(float(y[self.hip_index]))
+            self.hip_crank.thigh_angle_rad(ys[self.hip_index])
         cp, sp = math.cos(body_pitch_rad), math.sin(body_pitch_rad)
-        hx, hy = float(self.hip_in_body_m[0]), float(self.hip_in_body_m[1])
+        hx, hy = self._hip_xy
         ls, feet = [], []
         if self.leg_kind == 'telescopic':
             ls = self.gas_spring.spring_displacement_m(p[self.leg_index]).tolist()
@@ -295,7 +300,8 @@ class HopperEstimator:
             feet.append((cp * bx - sp * by, sp * bx + cp * by))
         ls_arr = np.array(ls)
         ls_vel = self._d_spring.update(ls_arr)
-        vl = [float(vel[i]) for i in self.leg_index]
+        vs = vel.tolist()
+        vl = [vs[i] for i in self._leg_list]
         two = self.n_legs >= 2
         events = []
         for i, det in enumerate(self.detectors):

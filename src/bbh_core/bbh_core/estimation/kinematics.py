@@ -112,6 +112,9 @@ class ArticulatedLegKinematics:
         self._theta_off = math.atan2(g.crank_m, g.thigh_m)
         self._ge_k = g.spring_arm_m ** 2 + g.shank_m ** 2
         self._ge_c = 2.0 * g.spring_arm_m * g.shank_m
+        # leg_state's constants: l_AD², l_AB, l_BE, l_BE², 2 l_BE, l_EF, l_EF²
+        self._leg_consts = (g.crank_m ** 2, g.thigh_m, g.shank_m, g.shank_m ** 2,
+                            2.0 * g.shank_m, g.spring_arm_m, g.spring_arm_m ** 2)
 
     def spring_length_m(self, eps_m, alpha_rad):
         """l_GF' [m] (eqs 4-1..4-4); ε [m], α [rad], broadcastable arrays."""
@@ -134,24 +137,24 @@ class ArticulatedLegKinematics:
         Same equations as :meth:`spring_displacement_m` and
         :meth:`foot_tip_in_hip_m`, in plain floats.
         """
-        g = self.g
-        c = (g.crank_m ** 2 + self._bd2 - (g.thigh_m + eps_m) ** 2) / self._bd_den
-        theta = self._theta_off + math.acos(min(1.0, max(-1.0, c)))        # eq 4-1
-        ge = math.sqrt(self._ge_k - self._ge_c * math.cos(theta))           # eq 4-2
-        cb = (g.shank_m ** 2 + ge * ge - g.spring_arm_m ** 2) / (2.0 * g.shank_m * ge)
-        beta = math.acos(min(1.0, max(-1.0, cb)))                            # eq 4-3
+        crank2, thigh, shank, shank2, two_shank, arm, arm2 = self._leg_consts
+        acos, cos, sin = math.acos, math.cos, math.sin
+        c = (crank2 + self._bd2 - (thigh + eps_m) ** 2) / self._bd_den
+        theta = self._theta_off + acos(min(1.0, max(-1.0, c)))             # eq 4-1
+        ge = math.sqrt(self._ge_k - self._ge_c * cos(theta))                # eq 4-2
+        cb = (shank2 + ge * ge - arm2) / (two_shank * ge)
+        beta = acos(min(1.0, max(-1.0, cb)))                                 # eq 4-3
         phi = self.heel_reference_rad - beta + alpha_rad
-        lgf = math.sqrt(ge * ge + g.spring_arm_m ** 2
-                        - 2.0 * ge * g.spring_arm_m * math.cos(phi))         # eq 4-4
+        lgf = math.sqrt(ge * ge + arm2 - 2.0 * ge * arm * cos(phi))         # eq 4-4
         s = 1.0 if bend_sign >= 0 else -1.0
         ang_be = thigh_angle_rad + math.pi + s * theta
         ang_ef = thigh_angle_rad + s * theta + s * (self.heel_reference_rad + alpha_rad)
-        ce, se = math.cos(ang_ef), math.sin(ang_ef)
-        tx = (g.thigh_m * math.cos(thigh_angle_rad) + g.shank_m * math.cos(ang_be)
+        ce, se = cos(ang_ef), sin(ang_ef)
+        tx = (thigh * cos(thigh_angle_rad) + shank * cos(ang_be)
               + tip_along_foot_m * ce - s * tip_normal_m * se)
-        ty = (g.thigh_m * math.sin(thigh_angle_rad) + g.shank_m * math.sin(ang_be)
+        ty = (thigh * sin(thigh_angle_rad) + shank * sin(ang_be)
               + tip_along_foot_m * se + s * tip_normal_m * ce)
-        return lgf - g.shank_m, tx, ty
+        return lgf - shank, tx, ty
 
     def heel_angle_for_displacement_rad(self, eps_m, ls_m):
         """Inverse of :meth:`spring_displacement_m` in α [rad] (branch through α = 0)."""
@@ -282,9 +285,19 @@ class HipCrank:
         return -(dx * -py + dy * px) / math.hypot(dx, dy)
 
     def thigh_angle_rad(self, actuator_position_m: float) -> float:
-        """φ [rad] for the actuator extension ``actuator_position_m`` [m] from mid-stroke."""
+        """φ [rad] for the actuator extension ``actuator_position_m`` [m] from mid-stroke.
+
+        Each Newton step is :meth:`length_m` and :meth:`_dlength` at the same φ,
+        sharing one cosine, sine and hypot (the same operations).
+        """
         target = self.l_mid + actuator_position_m
         phi = self.phi_mid + actuator_position_m / self.slope_m_per_rad
+        bx, by, rx, ry = self.bx, self.by, self.rx, self.ry
+        cos, sin, hypot = math.cos, math.sin, math.hypot
         for _ in range(4):
-            phi -= (self.length_m(phi) - target) / self._dlength(phi)
+            c, s = cos(phi), sin(phi)
+            px, py = c * rx - s * ry, s * rx + c * ry
+            dx, dy = bx - px, by - py
+            length = hypot(dx, dy)
+            phi -= (length - target) / (-(dx * -py + dy * px) / length)
         return phi
