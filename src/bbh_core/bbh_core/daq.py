@@ -184,13 +184,19 @@ class Calibration:
 
     def to_si(self, analog_in_v: np.ndarray) -> MeasuredState:
         """Convert one ADC sample, shape (analog_in_channels,), to SI."""
+        return self.to_si_and_volts(analog_in_v)[0]
+
+    def to_si_and_volts(self, analog_in_v: np.ndarray
+                        ) -> tuple[MeasuredState, np.ndarray, np.ndarray]:
+        """:meth:`to_si` plus the potentiometer and pressure channel voltages it read [V]."""
         s = self.robot.sensors
         a = np.asarray(analog_in_v, dtype=float)
         if a.shape != (self.robot.daq.analog_in_channels,):
             raise ValueError(f'analog_in_v has shape {a.shape}, expected '
                              f'({self.robot.daq.analog_in_channels},)')
-        return MeasuredState(a[self._pot_ch] / s.pot_volts_per_m,
-                             a[self._p_ch] * s.pressure_pa_per_v)
+        pot_v, p_v = a[self._pot_ch], a[self._p_ch]
+        return (MeasuredState(pot_v / s.pot_volts_per_m, p_v * s.pressure_pa_per_v),
+                pot_v, p_v)
 
     def encoder_angles_rad(self, counts: np.ndarray) -> np.ndarray:
         """Encoder joint angles [rad], shape (n_encoder_joints,), from raw counter values.
@@ -222,7 +228,7 @@ class Calibration:
         if d.shape != (self.n_actuators,):
             raise CommandRejected(f'valve command has {d.size} values, expected '
                                   f'{self.n_actuators} ({", ".join(self.robot.actuator_names)})')
-        for name, value in zip(self.robot.actuator_names, d):
+        for name, value in zip(self.robot.actuator_names, d.tolist()):
             if not math.isfinite(value):
                 raise CommandRejected(f'valve command for {name!r} is {value!r}; valve set to null')
         out = self.null_outputs_v()

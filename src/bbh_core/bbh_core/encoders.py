@@ -65,7 +65,8 @@ class EncoderDecoder:
         self._raw_last = raw
         self._count_list = count
         self._count = np.array(count, dtype=np.int64)
-        return self.angles_rad()
+        rpc = self.rad_per_count                # angles_rad() in plain floats
+        return np.array([c * rpc + o for c, o in zip(count, self.offset_rad.tolist())])
 
     def angles_rad(self) -> np.ndarray:
         """Current joint angles [rad], shape (n_joints,)."""

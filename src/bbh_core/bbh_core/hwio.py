@@ -71,9 +71,8 @@ class HwIo:
 
     def on_sample(self, period_index: int, analog_in_v, encoder_counts) -> MeasuredState:
         """Convert one DAQ sample to SI and check the sensors (may latch a fault)."""
-        a = np.asarray(analog_in_v, dtype=float)
-        self.measured = self.calibration.to_si(a)
-        self.safety.check_sensors(period_index, a[self._pot_ch], a[self._p_ch])
+        self.measured, pot_v, p_v = self.calibration.to_si_and_volts(analog_in_v)
+        self.safety.check_sensors(period_index, pot_v, p_v)
         if len(self.config.encoder_channels):
             self.joint_angles_rad = self.encoders.update(encoder_counts)
         return self.measured

@@ -704,7 +704,8 @@ class RobotPlant:
         if volts.shape != (self.na,):
             raise ValueError(f'drive_volts has shape {volts.shape}, expected ({self.na},) for '
                              f'{", ".join(self.robot.actuator_names)}')
-        volts = np.where(np.isfinite(volts), volts, 0.0)
+        if not math.isfinite(sum(volts.tolist())):
+            volts = np.where(np.isfinite(volts), volts, 0.0)
         saved = (self.y.copy(), self.backlash_a.copy(), self.anchors.copy(),
                  self.contact_flags.copy())
         n = self.n

@@ -142,6 +142,16 @@ HOPPING_SCENARIO = 'bbh2_self_excited'   # what ./bbh demo runs (params files, c
 HOPPING_EPISODE_S = 0.6
 
 
+def _scenario_root(params_file: pathlib.Path) -> pathlib.Path:
+    """The checkout whose config/scenarios holds the hopping scenario: the one of the
+    params file (config/<robot>.yaml), else :data:`ROOT`."""
+    from bbh_tools.scenarios import SCENARIO_DIR
+    for d in pathlib.Path(params_file).resolve().parents:
+        if (d / SCENARIO_DIR / f'{HOPPING_SCENARIO}.yaml').is_file():
+            return d
+    return ROOT
+
+
 def hopping_loop(root: pathlib.Path, scenario: str = HOPPING_SCENARIO):
     """A fresh :class:`~bbh_core.hopper_loop.HopperLoop` of ``scenario`` on the planar rig.
 
@@ -392,7 +402,7 @@ def run(params_file: pathlib.Path, duration_s: float, graph_duration_s: float,
     if hopping:
         from bbh_core.plant import PlantDivergedError
         try:
-            report['in_process_hopping'] = bench_hopping(ROOT, duration_s)
+            report['in_process_hopping'] = bench_hopping(_scenario_root(params_file), duration_s)
         except PlantDivergedError as exc:       # a fall must not be what is timed
             report['in_process_hopping'] = {'error': str(exc)}
     report['graph'] = []

@@ -25,6 +25,27 @@ def test_json_report_has_every_stage_and_consistent_figures(capsys):
     assert report['graph'] == [] and 'realtime' not in report
 
 
+def test_hopping_figure_times_bbh2_hopping_on_the_planar_rig(capsys):
+    """The in-process BBH2 figure runs the demo's estimator chain and times hops, not a fall."""
+    from bbh_core.hopper_loop import STAGES
+    code = bench.main(['--params', str(BBH1), '--duration-s', '0.6', '--no-graph', '--json'])
+    assert code == 0
+    report = json.loads(capsys.readouterr().out)
+    hp = report['in_process_hopping']
+    assert (hp['robot'], hp['rig'], hp['controller']) == ('bbh2', 'planar', 'self_excited')
+    assert hp['episodes'] == 1 and hp['sim_s'] == pytest.approx(0.6)
+    assert hp['real_time_factor'] == pytest.approx(hp['sim_s'] / hp['wall_s'])
+    assert list(hp['stage_us']) == list(STAGES) and all(v > 0.0 for v in hp['stage_us'].values())
+    st = hp['state']
+    assert st['lift_offs_per_episode'] >= 1 and not st['fell']       # it hops in the timed window
+    assert st['max_abs_pitch_rad'] < 0.7 and st['min_hip_height_m'] > 0.3
+    assert 0.5 < st['both_feet_down_fraction'] < 1.0
+    assert report['graph'] == [] and 'realtime' not in report
+    code = bench.main(['--params', str(BBH1), '--duration-s', '0.1', '--no-graph', '--no-hopping',
+                       '--json'])
+    assert code == 0 and 'in_process_hopping' not in json.loads(capsys.readouterr().out)
+
+
 def test_unknown_executor_and_missing_params_are_named(capsys, tmp_path):
     with pytest.raises(SystemExit):
         bench.main(['--executors', 'multi'])

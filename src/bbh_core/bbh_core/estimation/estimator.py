@@ -272,9 +272,8 @@ class HopperEstimator:
         else:
             heel = None
         ys = y.tolist()
-        isfinite = math.isfinite
-        ok = isfinite(body_pitch_rad) and all(isfinite(v) for v in ys) and \
-            all(isfinite(v) for v in p.tolist()) and (not heel or all(isfinite(v) for v in heel))
+        ok = math.isfinite(sum(ys) + sum(p.tolist()) + body_pitch_rad
+                           + (sum(heel) if heel else 0.0))
         if not ok:
             raise ValueError(f'non-finite sensor reading at t={t_s}: positions {y.tolist()}, '
                              f'pressures {p.tolist()}, heel {heel}, pitch {body_pitch_rad}')
@@ -308,8 +307,8 @@ class HopperEstimator:
             ev = det.update(t_s, ls[i], feet[i][0])
             if ev is not None:
                 events.append(ev)
-        mx = sum(f[0] for f in feet) / self.n_legs
-        my = sum(f[1] for f in feet) / self.n_legs
+        mx = sum([f[0] for f in feet]) / self.n_legs
+        my = sum([f[1] for f in feet]) / self.n_legs
         latest = self.detectors[0]
         for d in self.detectors[1:]:
             if d.last_touchdown_s > latest.last_touchdown_s or \
@@ -327,7 +326,7 @@ class HopperEstimator:
             virtual_leg_length_m=math.hypot(mx, my),
             virtual_leg_angle_rad=math.atan2(mx, -my),
             body_pitch_rad=body_pitch_rad,
-            hop_count=min(d.hops for d in self.detectors),
+            hop_count=min([d.hops for d in self.detectors]),
             last_touchdown_s=latest.last_touchdown_s, last_lift_off_s=latest.last_lift_off_s,
             last_stance_duration_s=latest.last_stance_duration_s,
             last_flight_time_s=latest.last_flight_time_s,
