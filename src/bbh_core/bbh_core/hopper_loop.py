@@ -3,7 +3,8 @@
 Per control period k (t_k = k·dt) the order is that of the ``estimator_chain``
 graph ``./bbh demo`` runs (sim -> hw -> estimator -> controller -> hw -> sim):
 
-1. plant ground truth (:meth:`RobotPlant.snapshot`);
+1. plant ground truth (the fields of :meth:`RobotPlant.snapshot` the loop reads,
+   :meth:`RobotPlant.sensed_truth`);
 2. sensor emulation: ADC volts and heel-encoder counts (:class:`~bbh_core.daq.SensorEmulator`);
 3. ``bbh_hw`` input: calibration to SI, sensor checks, encoder decoding
    (:meth:`~bbh_core.hwio.HwIo.on_sample`);
@@ -91,6 +92,8 @@ class HopperLoop:
         names = [initial] + [n for _, n in schedule]
         self.switcher = ControllerSwitcher(names, initial, controller_values, robot)
         self.use_imu = use_imu
+        # only the fields the loop reads (bbh_core.robots.RobotPlant.sensed_truth)
+        self._truth = getattr(self.plant, 'sensed_truth', self.plant.snapshot)
         self.pending = sorted(schedule)
         self.k = 0
         self.last_estimate = None
@@ -123,7 +126,7 @@ class HopperLoop:
             c0 = clock()
         while self.pending and t_s >= self.pending[0][0] - 1e-12:
             self.switcher.request_switch(self.pending.pop(0)[1])
-        truth = self.plant.snapshot()
+        truth = self._truth()
         if timed:
             c1 = clock()
         analog = self.sensors.analog_inputs_v(truth.piston_position_m, truth.piston_pressure_pa)

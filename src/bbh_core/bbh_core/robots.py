@@ -40,6 +40,7 @@ integrated with fixed-step classical RK4 (``timing.integration_substeps``).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple, Optional
 
 import numpy as np
 
@@ -532,6 +533,17 @@ def ground_vector(robot: RobotParams) -> np.ndarray:
     return out
 
 
+class SensedTruth(NamedTuple):
+    """Subset of :class:`bbh_core.plant.PlantSnapshot` (same field names, units and shapes)."""
+
+    piston_position_m: np.ndarray
+    piston_pressure_pa: np.ndarray
+    heel_angle_rad: Optional[np.ndarray]
+    spring_extension_m: Optional[np.ndarray]
+    in_contact: np.ndarray
+    body_pose: np.ndarray
+
+
 _SNAPSHOT_CLASS = []
 
 
@@ -771,6 +783,25 @@ class RobotPlant:
             contact_force_n=feet[:, 4:6].copy(), foot_position_m=feet[:, 0:2].copy(),
             in_contact=self._pinned_contact.copy() if self._pinned else feet[:, 1] < 0.0,
             energy_j=energy)
+
+    def sensed_truth(self) -> 'SensedTruth':
+        """The part of :meth:`snapshot` a control period reads (copies), without the rest.
+
+        Same values as the snapshot's fields of the same names: what the
+        sensors see (piston positions and pressures, heel joint angles), the
+        leg-spring extensions, which feet touch the ground and the body pose.
+        """
+        self._evaluate()
+        o = self._act_out
+        y = self.y
+        body_pose = y[self._base_idx] if self._all_base_free else \
+            np.where(self._base_free, y[self._base_idx], self.tree.q_lock[:3])
+        return SensedTruth(
+            o[:, O_Y].copy(), o[:, O_PC].copy(),
+            y[self._encoder_q_idx] if self._encoder_idx else None,
+            self._spring_out[:, 0].copy() if len(self._spring_out) else None,
+            self._pinned_contact.copy() if self._pinned else self._foot_out[:, 1] < 0.0,
+            body_pose)
 
     def link_segments(self) -> list:
         """Each rigid body, cylinder and spring as a named world-frame segment [m].

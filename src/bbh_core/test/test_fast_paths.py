@@ -163,3 +163,17 @@ def test_plant_drive_non_finite_entries_are_null(bbh2):
     b.step_period(np.array([1.0, 0.0, -1.0]))
     assert np.array_equal(a.y, b.y)
 
+
+
+@pytest.mark.parametrize('rig', ['vertical', 'planar', 'pinned_foot'])
+def test_sensed_truth_equals_the_snapshot_fields(bbh2_values, rig):
+    """The in-process loop's ground truth is the snapshot's, field for field."""
+    from bbh_core.params import RobotParams
+    values = dict(bbh2_values, **{'robot.rig': rig})
+    plant = make_plant(RobotParams.from_values(values))
+    for k in range(120):
+        plant.step_period(np.array([2.0, 2.0, 0.0]) if k > 60 else np.zeros(3))
+        truth, snap = plant.sensed_truth(), plant.snapshot()
+        for name in truth._fields:
+            assert np.array_equal(getattr(truth, name), getattr(snap, name)), (rig, name)
+    assert truth.in_contact.any()                       # standing on the ground
