@@ -97,9 +97,9 @@ def bench_in_process(params_file: pathlib.Path, duration_s: float) -> dict[str, 
     warmup_s = time.perf_counter() - t0
 
     controller = make_controller(params_file, robot)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     run_closed_loop(robot, controller, duration_s)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
 
     # Instrumented pass: the same stages in the same order, each timed.
     plant = make_plant(robot)
@@ -132,7 +132,8 @@ def bench_in_process(params_file: pathlib.Path, duration_s: float) -> dict[str, 
         stages['plant_integration'] += g - f
     sim = n * dt
     return {'robot': robot.name, 'rig': robot.rig.kind, 'sim_s': sim, 'wall_s': wall,
-            'real_time_factor': sim / wall, 'warmup_s': warmup_s,
+            'real_time_factor': sim / wall, 'cpu_real_time_factor': sim / cpu,
+            'warmup_s': warmup_s,
             'stage_us': {k: v / n / 1e3 for k, v in stages.items()}}
 
 
@@ -206,15 +207,16 @@ def bench_hopping(root: pathlib.Path, duration_s: float,
     warmup_s = time.perf_counter() - t0
     n = int(round(episode_s / loop.dt_s))
     episodes = max(1, int(math.ceil(duration_s / episode_s - 1e-9)))
-    wall = 0.0
+    wall = cpu = 0.0
     for _ in range(episodes):
         loop = hopping_loop(root)
         loop.start_log(n)
         step = loop.step
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(n):
             step()
         wall += time.perf_counter() - t0
+        cpu += time.process_time() - c0
     stage_ns = np.zeros(len(STAGES))
     pitch, height, hops, contact = [], [], [], []
     clock = time.perf_counter_ns
@@ -231,7 +233,8 @@ def bench_hopping(root: pathlib.Path, duration_s: float,
     sim = episodes * n * loop.dt_s
     return {'robot': loop.robot.name, 'rig': loop.robot.rig.kind,
             'controller': loop.switcher.active_name, 'sim_s': sim, 'wall_s': wall,
-            'real_time_factor': sim / wall, 'warmup_s': warmup_s, 'episodes': episodes,
+            'real_time_factor': sim / wall, 'cpu_real_time_factor': sim / cpu,
+            'warmup_s': warmup_s, 'episodes': episodes,
             'episode_s': n * loop.dt_s,
             'stage_us': {k: v / (episodes * n) / 1e3 for k, v in zip(STAGES, stage_ns)},
             'state': {'max_abs_pitch_rad': max(pitch), 'min_hip_height_m': min(height),
@@ -334,7 +337,8 @@ def format_report(report: dict[str, Any]) -> str:
              f'{report["cores"]} cores, load average {report["load_average"]}',
              '',
              f'in-process loop: {_fmt(ip["real_time_factor"])}x real time '
-             f'({ip["sim_s"]:g} s sim in {ip["wall_s"]:.3f} s; warm-up {ip["warmup_s"]:.2f} s)',
+             f'({ip["sim_s"]:g} s sim in {ip["wall_s"]:.3f} s; per CPU second '
+             f'{_fmt(ip["cpu_real_time_factor"])}x; warm-up {ip["warmup_s"]:.2f} s)',
              '  cost per control period [us]:']
     for k, v in ip['stage_us'].items():
         lines.append(f'    {k:28s} {_fmt(v, 2):>9s}')
@@ -347,15 +351,16 @@ def format_report(report: dict[str, Any]) -> str:
             lines += ['', f'in-process BBH2 planar hopping ({hp["controller"]}, estimator chain): '
                           f'{_fmt(hp["real_time_factor"])}x real time '
                           f'({hp["sim_s"]:g} s sim in {hp["wall_s"]:.3f} s, {hp["episodes"]} '
-                          f'episodes of {hp["episode_s"]:g} s from the drop; warm-up '
-                          f'{hp["warmup_s"]:.2f} s)',
+                          f'episodes of {hp["episode_s"]:g} s from the drop; per CPU second '
+                          f'{_fmt(hp["cpu_real_time_factor"])}x; warm-up {hp["warmup_s"]:.2f} s)',
                       f'  timed state: {st["lift_offs_per_episode"]} lift-offs per episode, '
                       f'both feet down {100 * st["both_feet_down_fraction"]:.0f} % of periods, '
                       f'|pitch| <= {st["max_abs_pitch_rad"]:.2f} rad, hip >= '
                       f'{st["min_hip_height_m"]:.3f} m, no fall',
-                      '  side by side, real-time factor: '
-                      f'BBH1 bench loop {_fmt(ip["real_time_factor"])}x, '
-                      f'BBH2 planar hopping {_fmt(hp["real_time_factor"])}x',
+                      '  side by side, real-time factor (wall / CPU): BBH1 bench loop '
+                      f'{_fmt(ip["real_time_factor"])}x / {_fmt(ip["cpu_real_time_factor"])}x, '
+                      f'BBH2 planar hopping {_fmt(hp["real_time_factor"])}x / '
+                      f'{_fmt(hp["cpu_real_time_factor"])}x',
                       '  cost per control period [us]:']
             for k, v in hp['stage_us'].items():
                 lines.append(f'    {k:28s} {_fmt(v, 2):>9s}')
