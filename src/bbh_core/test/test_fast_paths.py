@@ -177,3 +177,25 @@ def test_sensed_truth_equals_the_snapshot_fields(bbh2_values, rig):
         for name in truth._fields:
             assert np.array_equal(getattr(truth, name), getattr(snap, name)), (rig, name)
     assert truth.in_contact.any()                       # standing on the ground
+
+
+def test_legs_state_kernel_equals_leg_state():
+    """Eqs 4-1..4-4 for both legs in one kernel call = the scalar leg_state, bit for bit."""
+    from bbh_core.estimation.kinematics import ArticulatedLegKinematics, legs_state
+    kin = ArticulatedLegKinematics()
+    ls, feet = np.empty(2), np.empty((2, 2))
+    for _ in range(500):
+        y = RNG.uniform(-0.03, 0.03, 3)
+        alpha = RNG.uniform(-0.3, 0.3, 2)
+        phi, pitch = float(RNG.uniform(-1.2, -0.4)), float(RNG.uniform(-0.5, 0.5))
+        bend = float(RNG.choice([-1.0, 1.0]))
+        hx, hy = -0.1917, -0.0444
+        cp, sp = math.cos(pitch), math.sin(pitch)
+        legs_state(y, np.array([0, 1]), alpha, phi, bend, -0.155, 0.01, kin.legs_state_consts,
+                   hx, hy, cp, sp, ls, feet)
+        for i in range(2):
+            l_s, fx, fy = kin.leg_state(float(y[i]), float(alpha[i]), phi, bend, -0.155, 0.01)
+            bx, by = fx + hx, fy + hy
+            assert ls[i] == l_s
+            assert (feet[i, 0], feet[i, 1]) == (cp * bx - sp * by, sp * bx + cp * by)
+    assert float(kin.spring_displacement_m(0.0, 0.0)) == pytest.approx(0.0, abs=1e-15)

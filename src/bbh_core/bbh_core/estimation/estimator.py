@@ -23,7 +23,7 @@ import numpy as np
 from ..params import ParamSpec, ParamsError, RobotParams, validate
 from .contact import HopEvent, LegPhaseDetector
 from .kinematics import (AccumulatorLegSpring, ArticulatedLegGeometry, ArticulatedLegKinematics,
-                         HipCrank)
+                         HipCrank, legs_state)
 from .signals import FilteredDerivative
 
 LEG_KINDS = ('articulated', 'telescopic')
@@ -284,31 +284,38 @@ class HopperEstimator:
             self.hip_crank.thigh_angle_rad(ys[self.hip_index])
         cp, sp = math.cos(body_pitch_rad), math.sin(body_pitch_rad)
         hx, hy = self._hip_xy
-        ls, feet = [], []
-        if self.leg_kind == 'telescopic':
+        if self.leg_kind == 'articulated':
+            # kinematics.legs_state: leg_state of every leg and the foot tips, one call
+            ls_arr = np.empty(self.n_legs)
+            feet_arr = np.empty((self.n_legs, 2))
+            alpha = heel_angle_rad if type(heel_angle_rad) is np.ndarray and \
+                heel_angle_rad.dtype == np.float64 else np.array(heel)
+            legs_state(y, self.leg_index, alpha, phi, self.bend_sign, self.tip_along_m,
+                       self.tip_normal_m, self.kin.legs_state_consts, hx, hy, cp, sp, ls_arr,
+                       feet_arr)
+            ls = ls_arr.tolist()
+            feet_x, feet_y = feet_arr[:, 0].tolist(), feet_arr[:, 1].tolist()
+        else:
             ls = self.gas_spring.spring_displacement_m(p[self.leg_index]).tolist()
-        for i in range(self.n_legs):
-            if self.leg_kind == 'articulated':
-                l_s, fx, fy = self.kin.leg_state(yl[i], heel[i], phi, self.bend_sign,
-                                                 self.tip_along_m, self.tip_normal_m)
-                ls.append(l_s)
-            else:
+            feet_x, feet_y = [], []
+            for i in range(self.n_legs):
                 length = self.telescopic_length_m + yl[i]
-                fx, fy = length * math.cos(phi), length * math.sin(phi)
-            bx, by = fx + hx, fy + hy
-            feet.append((cp * bx - sp * by, sp * bx + cp * by))
-        ls_arr = np.array(ls)
+                bx, by = length * math.cos(phi) + hx, length * math.sin(phi) + hy
+                feet_x.append(cp * bx - sp * by)
+                feet_y.append(sp * bx + cp * by)
+            ls_arr = np.array(ls)
+            feet_arr = np.array([feet_x, feet_y]).T.copy()
         ls_vel = self._d_spring.update(ls_arr)
         vs = vel.tolist()
         vl = [vs[i] for i in self._leg_list]
         two = self.n_legs >= 2
         events = []
         for i, det in enumerate(self.detectors):
-            ev = det.update(t_s, ls[i], feet[i][0])
+            ev = det.update(t_s, ls[i], feet_x[i])
             if ev is not None:
                 events.append(ev)
-        mx = sum([f[0] for f in feet]) / self.n_legs
-        my = sum([f[1] for f in feet]) / self.n_legs
+        mx = sum(feet_x) / self.n_legs
+        my = sum(feet_y) / self.n_legs
         latest = self.detectors[0]
         for d in self.detectors[1:]:
             if d.last_touchdown_s > latest.last_touchdown_s or \
@@ -322,7 +329,7 @@ class HopperEstimator:
             average_velocity_m_s=sum(vl) / self.n_legs,
             roll_velocity_m_s=vl[0] - vl[1] if two else 0.0,
             stance=np.array([d.stance for d in self.detectors], dtype=bool),
-            foot_position_m=np.array(feet),
+            foot_position_m=feet_arr,
             virtual_leg_length_m=math.hypot(mx, my),
             virtual_leg_angle_rad=math.atan2(mx, -my),
             body_pitch_rad=body_pitch_rad,

@@ -43,6 +43,55 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._jit import njit
+
+
+# constants of legs_state(), packed by ArticulatedLegKinematics
+(LC_CRANK2, LC_BD2, LC_BD_DEN, LC_THIGH, LC_THETA_OFF, LC_GE_K, LC_GE_C, LC_SHANK2, LC_ARM2,
+ LC_TWO_SHANK, LC_HEEL_REF, LC_ARM, LC_SHANK) = range(13)
+
+
+@njit
+def legs_state(y, leg_index, alpha_rad, thigh_angle_rad, bend_sign, tip_along_foot_m,
+               tip_normal_m, consts, hip_x_m, hip_y_m, cos_pitch, sin_pitch, ls_out,
+               feet_out) -> None:
+    """:meth:`ArticulatedLegKinematics.leg_state` of every leg in one call, plus the
+    body-frame offset and pitch rotation of the foot tips (the estimator's loop).
+
+    ``y`` actuator positions (n_actuators,) [m], ``leg_index`` (n_legs,) int,
+    ``alpha_rad`` heel angles (n_legs,); writes l_s (n_legs,) [m] and the foot tips
+    relative to the CoG in the world frame (n_legs, 2) [m].  Same operations in
+    the same order as leg_state (eqs 4-1..4-4).
+    """
+    crank2, bd2, bd_den = consts[LC_CRANK2], consts[LC_BD2], consts[LC_BD_DEN]
+    thigh, theta_off = consts[LC_THIGH], consts[LC_THETA_OFF]
+    ge_k, ge_c, shank2, arm2 = consts[LC_GE_K], consts[LC_GE_C], consts[LC_SHANK2], consts[LC_ARM2]
+    two_shank, heel_ref = consts[LC_TWO_SHANK], consts[LC_HEEL_REF]
+    arm, shank = consts[LC_ARM], consts[LC_SHANK]
+    s = 1.0 if bend_sign >= 0 else -1.0
+    ct, st = math.cos(thigh_angle_rad), math.sin(thigh_angle_rad)
+    for i in range(leg_index.shape[0]):
+        eps_m = y[leg_index[i]]
+        alpha = alpha_rad[i]
+        c = (crank2 + bd2 - (thigh + eps_m) ** 2) / bd_den
+        theta = theta_off + math.acos(min(1.0, max(-1.0, c)))                 # eq 4-1
+        ge = math.sqrt(ge_k - ge_c * math.cos(theta))                         # eq 4-2
+        cb = (shank2 + ge * ge - arm2) / (two_shank * ge)
+        beta = math.acos(min(1.0, max(-1.0, cb)))                             # eq 4-3
+        phi = heel_ref - beta + alpha
+        lgf = math.sqrt(ge * ge + arm2 - 2.0 * ge * arm * math.cos(phi))      # eq 4-4
+        ang_be = thigh_angle_rad + math.pi + s * theta
+        ang_ef = thigh_angle_rad + s * theta + s * (heel_ref + alpha)
+        ce, se = math.cos(ang_ef), math.sin(ang_ef)
+        tx = (thigh * ct + shank * math.cos(ang_be)
+              + tip_along_foot_m * ce - s * tip_normal_m * se)
+        ty = (thigh * st + shank * math.sin(ang_be)
+              + tip_along_foot_m * se + s * tip_normal_m * ce)
+        ls_out[i] = lgf - shank
+        bx, by = tx + hip_x_m, ty + hip_y_m
+        feet_out[i, 0] = cos_pitch * bx - sin_pitch * by
+        feet_out[i, 1] = sin_pitch * bx + cos_pitch * by
+
 
 @dataclass(frozen=True)
 class ArticulatedLegGeometry:
@@ -115,6 +164,13 @@ class ArticulatedLegKinematics:
         # leg_state's constants: l_AD², l_AB, l_BE, l_BE², 2 l_BE, l_EF, l_EF²
         self._leg_consts = (g.crank_m ** 2, g.thigh_m, g.shank_m, g.shank_m ** 2,
                             2.0 * g.shank_m, g.spring_arm_m, g.spring_arm_m ** 2)
+        consts = np.zeros(13)
+        consts[[LC_CRANK2, LC_BD2, LC_BD_DEN, LC_THIGH, LC_THETA_OFF, LC_GE_K, LC_GE_C,
+                LC_SHANK2, LC_ARM2, LC_TWO_SHANK, LC_HEEL_REF, LC_ARM, LC_SHANK]] = [
+            g.crank_m ** 2, self._bd2, self._bd_den, g.thigh_m, self._theta_off, self._ge_k,
+            self._ge_c, g.shank_m ** 2, g.spring_arm_m ** 2, 2.0 * g.shank_m,
+            self.heel_reference_rad, g.spring_arm_m, g.shank_m]
+        self.legs_state_consts = consts         # for legs_state()
 
     def spring_length_m(self, eps_m, alpha_rad):
         """l_GF' [m] (eqs 4-1..4-4); ε [m], α [rad], broadcastable arrays."""
