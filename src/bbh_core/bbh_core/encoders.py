@@ -46,7 +46,6 @@ class EncoderDecoder:
         self.rad_per_count = 1.0 / counts_per_rad(counts_per_rev)
         self._channel_list = self.channels.tolist()
         self._raw_last: list[int] | None = None
-        self._count = np.zeros(self.channels.size, dtype=np.int64)
         self._count_list = [0] * self.channels.size
         self.offset_rad = np.zeros(self.channels.size)
 
@@ -64,9 +63,13 @@ class EncoderDecoder:
                 count.append(total + (d - modulus if d >= half else d))
         self._raw_last = raw
         self._count_list = count
-        self._count = np.array(count, dtype=np.int64)
         rpc = self.rad_per_count                # angles_rad() in plain floats
         return np.array([c * rpc + o for c, o in zip(count, self.offset_rad.tolist())])
+
+    @property
+    def _count(self) -> np.ndarray:
+        """Unwrapped counts, shape (n_joints,) (int64)."""
+        return np.array(self._count_list, dtype=np.int64)
 
     def angles_rad(self) -> np.ndarray:
         """Current joint angles [rad], shape (n_joints,)."""

@@ -5,12 +5,23 @@ import math
 
 import numpy as np
 
+from .._jit import njit
+
+
+@njit
+def _derivative_step(x, x_prev, v, a, dt_s) -> None:
+    """v_i <- a v_i + (1 - a)(x_i - x_prev_i)/dt in place, element by element (vectors)."""
+    b = 1.0 - a
+    for i in range(x.shape[0]):
+        v[i] = a * v[i] + b * ((x[i] - x_prev[i]) / dt_s)
+
 
 class FilteredDerivative:
     """Backward difference through a first-order low-pass, discretised exactly (ZOH pole).
 
     v_k = a v_{k-1} + (1 − a) (x_k − x_{k-1}) / dt with a = exp(−2π f_c dt).
-    The first sample initialises x_{k-1} and gives v = 0.  Arrays of any shape.
+    The first sample initialises x_{k-1} and gives v = 0.  Arrays of any shape;
+    vectors of a constant length take a compiled step with the same operations.
     """
 
     def __init__(self, period_s: float, cutoff_hz: float):
@@ -18,43 +29,27 @@ class FilteredDerivative:
             raise ValueError(f'period_s and cutoff_hz must be > 0, got {period_s}, {cutoff_hz}')
         self.dt_s = period_s
         self.a = math.exp(-2.0 * math.pi * cutoff_hz * period_s)
-        self.reset()
+        self._x = None
+        self._v = None
 
     def reset(self) -> None:
         self._x = None
         self._v = None
-        self._xl: list[float] = []
-        self._vl: list[float] = []
 
     def update(self, x) -> np.ndarray:
         x = np.array(x, dtype=float)
-        if x.ndim == 1 and (self._x is None or self._x.shape == x.shape):
-            return self._update_1d(x)
         if self._x is None:
             self._x = x
             self._v = np.zeros_like(x)
+            return self._v.copy()
+        if x.ndim == 1 and x.shape == self._x.shape:
+            _derivative_step(x, self._x, self._v, self.a, self.dt_s)
+            self._x = x
             return self._v.copy()
         raw = (x - self._x) / self.dt_s
         self._v = self.a * self._v + (1.0 - self.a) * raw
         self._x = x
-        if x.ndim == 1:                          # a vector broadcast to a new length
-            self._xl, self._vl = x.tolist(), self._v.tolist()
         return self._v.copy()
-
-    def _update_1d(self, x: np.ndarray) -> np.ndarray:
-        """:meth:`update` for a vector, element by element in plain floats (same operations)."""
-        xs = x.tolist()
-        if self._x is None:
-            self._x = x
-            self._xl = xs
-            self._v = np.zeros_like(x)
-            self._vl = [0.0] * len(xs)
-            return self._v.copy()
-        a, b, dt = self.a, 1.0 - self.a, self.dt_s
-        v = [a * vi + b * ((xi - pi) / dt) for xi, pi, vi in zip(xs, self._xl, self._vl)]
-        self._x, self._xl, self._vl = x, xs, v
-        self._v = np.array(v)
-        return np.array(v)
 
 
 def actuator_force_n(piston_pressure_pa, piston_area_m2, supply_pressure_pa, annulus_area_m2):
