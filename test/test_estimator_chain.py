@@ -66,13 +66,12 @@ def test_estimator_controller_chain_lockstep(tmp_path):
     hw = _one_per_period(data['/bbh/hw/state'])
     est = _one_per_period(data['/bbh/estimation/hopper_state'])
     cmd = _one_per_period(data['/bbh/control/valve_command'])
-    # 'missed commands 0' above: the simulator got the command of every period.  The recorder
-    # may join a topic a few periods late under heavy load (volatile QoS); from then on every
-    # period is recorded, and answered exactly once (the start-up handshake may repeat period 0)
-    first = max(min(hw), min(est), min(cmd), 1)
-    assert first < 100
+    # 'missed commands 0' above: the simulator got the command of every period.  It starts
+    # only once the recorder has matched every publisher (/bbh/recorder/status), so every
+    # period is recorded and answered exactly once (the start-up handshake may repeat period 0)
     for rec in (hw, est, cmd):
-        assert sorted(k for k in rec if k >= first) == list(range(first, n))
+        assert sorted(rec) == list(range(n))
+    first = 1
     assert all(len(est[k]) == 1 and len(cmd[k]) == 1 for k in range(first, n))
     # replay the recorded hardware state through the core estimator and PI law
     robot = load_robot(BBH1)

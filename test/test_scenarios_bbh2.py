@@ -57,12 +57,12 @@ def _check_lockstep_chain(run):
         per = {}
         for _, m in data[topic]:
             per.setdefault(int(m.period_index), []).append(m)
-        # the start-up handshake may repeat period 0; on a loaded machine the recorder may
-        # join a topic late (volatile QoS), but before the analysis window starts at 3.5 s
-        first = max(min(per), 1)
-        assert first < 3000, topic
-        assert sorted(k for k in per if k >= first) == list(range(first, n)), topic
-        assert all(len(per[k]) == 1 for k in range(first, n)), topic
+        # the simulator starts only once the recorder has matched every publisher
+        # (/bbh/recorder/status), so every period is recorded; the start-up handshake may
+        # repeat period 0
+        assert min(per) == 0, (topic, min(per))
+        assert sorted(per) == list(range(n)), topic
+        assert all(len(per[k]) == 1 for k in range(1, n)), topic
 
 
 def _check_estimator(run):

@@ -10,6 +10,7 @@
   <exec_depend>bbh_core</exec_depend>
   <exec_depend>bbh_msgs</exec_depend>
   <exec_depend>bbh_tools</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>

@@ -53,6 +53,8 @@ from std_msgs.msg import ColorRGBA
 from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
+from diagnostic_msgs.msg import DiagnosticStatus
+
 from bbh_core.daq import Calibration, SensorEmulator
 from bbh_core.experiments import SettleDamping
 from bbh_core.params import ParamSpec, ParamsError, validate
@@ -72,6 +74,10 @@ NODE_SPECS = [
     ParamSpec('wait_for_subscribers', 'str[]',
               'start only once each "topic=count" has that many subscribers',
               default=[f'{ns.TOPIC_DAQ_SAMPLE}=1']),
+    ParamSpec('wait_for_recorder', 'bool',
+              'if recorders are in the graph (publishers of /bbh/recorder/status), start only '
+              'once each has DDS-matched every publisher of its topics that the simulator sees',
+              default=True),
     ParamSpec('startup_settle_s', 'float', 'wall-clock pause after the graph connected [s]',
               default=0.5, minimum=0.0),
     ParamSpec('settle_s', 'float', 'sim time at the start (and after a reset) with extra spring '
@@ -115,6 +121,8 @@ class SimNode(Node):
         self.startup_timeout_s = values['startup_timeout_s']
         self.publish_truth = values['publish_ground_truth']
         self.startup_settle_s = values['startup_settle_s']
+        self.wait_for_recorder = values['wait_for_recorder']
+        self.recorder_status: dict[str, dict[str, int]] = {}   # recorder name -> topic -> matched
         self.marker_frame_id = values['marker_frame_id']
         self.wait_for = []
         for entry in values['wait_for_subscribers']:
@@ -166,6 +174,9 @@ class SimNode(Node):
                                                     self._on_command, qos)
         self._own_publishers = {ns.TOPIC_DAQ_SAMPLE: self.sample_pub, '/clock': self.clock_pub,
                                 ns.TOPIC_PLANT_STATE: self.truth_pub}
+        self.recorder_status_sub = self.create_subscription(
+            DiagnosticStatus, ns.TOPIC_RECORDER_STATUS, self._on_recorder_status,
+            ns.latched_qos())
         self.reset_srv = self.create_service(Trigger, '~/reset', self._on_reset)
         self.pause_srv = self.create_service(SetBool, '~/pause', self._on_pause)
         self.executor_ = ns.make_executor()
@@ -177,6 +188,12 @@ class SimNode(Node):
     # ------------------------------------------------------------------ callbacks
     def _on_command(self, msg: DaqCommand) -> None:
         self.pending[msg.period_index] = msg
+
+    def _on_recorder_status(self, msg: DiagnosticStatus) -> None:
+        try:
+            self.recorder_status[msg.name] = {kv.key: int(kv.value) for kv in msg.values}
+        except ValueError:
+            self.get_logger().warning(f'ignoring malformed recorder status from {msg.name!r}')
 
     def _on_reset(self, _request, response):
         self.reset_requested = True
@@ -209,17 +226,50 @@ class SimNode(Node):
             return False
         return all(self._subscriber_count(t) >= c for t, c in self.wait_for)
 
+    def _recorders_lagging(self) -> list[str]:
+        """Recorded topics whose recorder has matched fewer publishers than the graph lists.
+
+        The recorder reports the publishers DDS matched to each of its
+        subscriptions (``/bbh/recorder/status``).  Compared against the
+        publishers this node sees, so a recorder that has not yet discovered
+        the hardware node or the controller holds the start, instead of
+        silently missing their first periods.
+        """
+        if not self.wait_for_recorder:
+            return []
+        n_recorders = self.count_publishers(ns.TOPIC_RECORDER_STATUS)
+        lagging = [f'status of {len(self.recorder_status)}/{n_recorders} recorders']
+        if len(self.recorder_status) < n_recorders:
+            return lagging
+        lagging = []
+        for name, matched in self.recorder_status.items():
+            for topic, n in matched.items():
+                listed = self.count_publishers(topic)
+                if n < listed:
+                    lagging.append(f'{name} matched {n}/{listed} publishers of {topic}')
+        return lagging
+
     def wait_for_graph(self) -> None:
-        """Block until the hardware node and every awaited subscriber are connected."""
+        """Block until the hardware node, every awaited subscriber and the recorders are connected.
+
+        :raises GraphNotReadyError: naming what is missing after startup_timeout_s.
+        """
         deadline = time.monotonic() + self.startup_timeout_s
-        while not self._graph_ready():
-            if time.monotonic() > deadline:
+        while True:
+            missing = []
+            if not self._graph_ready():
                 missing = [f'{t} ({self._subscriber_count(t)}/{c} subscribers)'
                            for t, c in self.wait_for if self._subscriber_count(t) < c]
+                if self.count_publishers(ns.TOPIC_DAQ_COMMAND) < 1:
+                    missing.insert(0, f'{ns.TOPIC_DAQ_COMMAND} (0/1 publishers)')
+            else:
+                missing = self._recorders_lagging()
+            if not missing:
+                break
+            if time.monotonic() > deadline:
                 raise GraphNotReadyError(
-                    f'graph not ready after {self.startup_timeout_s} s: command publishers '
-                    f'{self.count_publishers(ns.TOPIC_DAQ_COMMAND)}/1, waiting for '
-                    f'{", ".join(missing) or "nothing else"}')
+                    f'graph not ready after {self.startup_timeout_s} s, waiting for '
+                    + ', '.join(missing))
             self.executor_.spin_once(timeout_sec=0.05)
         # Graph discovery runs slightly ahead of DDS endpoint matching: let it settle.
         settle_end = time.monotonic() + self.startup_settle_s

@@ -27,6 +27,7 @@ from bbh_tools import node_support as ns
 REPO = pathlib.Path(__file__).resolve().parents[3]
 BBH1 = REPO / 'config' / 'bbh1.yaml'
 DOMAIN = 125
+DOMAIN_RECORDER_WAIT = 126     # its own domain: no participants left over from other tests
 MARKER_RATE_HZ = 100.0          # one MarkerArray every 10 periods of 1 ms
 
 
@@ -209,3 +210,45 @@ def test_body_truth_only_for_plants_that_have_a_body():
     assert list(msg.in_contact) == [True, False]
     assert len(msg.heel_angle_rad) == 0
     assert dict(zip(msg.energy_names, msg.energy_j)) == {'kinetic': 1.5, 'spring': 0.25}
+
+
+def test_start_waits_until_the_recorder_has_matched_every_publisher():
+    """A recorder that has not DDS-matched a publisher the graph lists holds the start.
+
+    A stand-in recorder publishes /bbh/recorder/status claiming 0 matched
+    publishers of /bbh/daq/sample (which the simulator itself publishes): the
+    start fails after startup_timeout_s naming the topic; once it reports the
+    publisher matched, the simulator starts.
+    """
+    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+    from bbh_sim.sim_node import GraphNotReadyError
+
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = ns.REQUIRED_DISCOVERY_RANGE
+    rclpy.init(args=['--ros-args', '--params-file', str(BBH1),
+                     '-p', 'startup_settle_s:=0.0', '-p', 'startup_timeout_s:=1.5'],
+               domain_id=DOMAIN_RECORDER_WAIT)
+    sim = responder = recorder = None
+    try:
+        sim = SimNode()
+        responder = Responder(sim.robot.daq.analog_out_channels, sim.robot.daq.valve_channels[0])
+        recorder = Node('fake_recorder')
+        status_pub = recorder.create_publisher(DiagnosticStatus, ns.TOPIC_RECORDER_STATUS,
+                                               ns.latched_qos())
+        sim.executor_.add_node(responder)
+
+        def report(matched: int) -> None:
+            status_pub.publish(DiagnosticStatus(
+                name='/fake_recorder', message='matched publishers per recorded topic',
+                values=[KeyValue(key=ns.TOPIC_DAQ_SAMPLE, value=str(matched))]))
+
+        report(0)
+        with pytest.raises(GraphNotReadyError, match=r'matched 0/1 publishers of /bbh/daq/sample'):
+            sim.wait_for_graph()
+        report(1)
+        sim.wait_for_graph()                        # returns: the recorder caught up
+        assert sim.recorder_status == {'/fake_recorder': {ns.TOPIC_DAQ_SAMPLE: 1}}
+    finally:
+        for node in (recorder, responder, sim):
+            if node is not None:
+                node.destroy_node()
+        rclpy.try_shutdown()

@@ -189,6 +189,14 @@ def lockstep_qos(depth: int = 1000):
                       history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
 
 
+def latched_qos():
+    """Reliable, transient-local, depth-1 QoS: a late reader gets the last message."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy, DurabilityPolicy
+    return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                      history=HistoryPolicy.KEEP_LAST,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
 # Topic names of the graph, in one place.
 TOPIC_DAQ_SAMPLE = '/bbh/daq/sample'
 TOPIC_DAQ_COMMAND = '/bbh/daq/command'
@@ -200,4 +208,5 @@ TOPIC_VALVE_COMMAND = '/bbh/control/valve_command'
 TOPIC_REFERENCE = '/bbh/control/reference'
 TOPIC_HOPPER_STATE = '/bbh/estimation/hopper_state'
 TOPIC_IMU = '/bbh/hw/imu'
+TOPIC_RECORDER_STATUS = '/bbh/recorder/status'
 SERVICE_SWITCH_CONTROLLER = '/bbh/control/switch_controller'

@@ -18,6 +18,14 @@ Parameters (node section ``bbh_recorder``):
 ``flush_interval_s``    float  wall time between hand-overs to the OS [s], default 0.01;
                                bounds what a kill -9 loses
 
+Readiness: the node publishes ``diagnostic_msgs/DiagnosticStatus`` on
+``/bbh/recorder/status`` (transient local), one ``KeyValue`` per recorded
+topic with the number of publishers DDS has matched to its subscription, each
+time those numbers change.  The ROS graph lists a publisher before DDS has
+matched it with our reader, and messages sent in between are never recorded
+(volatile QoS); the simulator therefore starts only once this status covers
+every publisher it sees (``bbh_sim`` ``wait_for_recorder``).
+
 SIGINT and SIGTERM stop the spin loop between callbacks, so the open segment
 is always closed with its ``metadata.yaml``.
 """
@@ -31,6 +39,7 @@ from types import FrameType
 from typing import Any, Callable
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -38,14 +47,15 @@ from rclpy.signals import SignalHandlerOptions
 
 from bbh_core.params import ParamSpec, ParamsError, is_robot_key, validate
 from bbh_tools.bag import STORAGE_IDS, BagError, SegmentedBagWriter, typestore_for_bbh
-from bbh_tools.node_support import (LoopbackRequiredError, declare_schema, fatal,
-                                    make_executor, reject_unknown_overrides,
-                                    require_localhost_discovery)
+from bbh_tools.node_support import (TOPIC_RECORDER_STATUS, LoopbackRequiredError,
+                                    declare_schema, fatal, latched_qos, make_executor,
+                                    reject_unknown_overrides, require_localhost_discovery)
 
 NODE_NAME = 'bbh_recorder'
 DRAIN_QUIET_S = 0.3     # stop draining after this long without a message [s]
 DRAIN_MAX_S = 5.0       # never drain longer than this [s]
 SPIN_TIMEOUT_S = 0.02       # idle wake-up: bounds signal latency and the idle flush delay
+STATUS_POLL_S = 0.05        # wall time between checks of the matched publisher counts
 _TYPE_RE = re.compile(r'^[A-Za-z][A-Za-z0-9_]*/msg/[A-Za-z][A-Za-z0-9_]*$')
 
 RECORDER_SPECS: tuple[ParamSpec, ...] = (
@@ -123,6 +133,11 @@ class RecorderNode(Node):
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
         self._subscriptions_by_topic: dict[str, Any] = {}
+        # before the subscriptions: whoever sees them in the graph also sees the status
+        self._status_pub = self.create_publisher(DiagnosticStatus, TOPIC_RECORDER_STATUS,
+                                                 latched_qos())
+        self._matched: tuple[int, ...] | None = None
+        self._next_status_poll = 0.0
         try:
             for (topic, msgtype), cls in zip(pairs, classes):
                 resolved = self.resolve_topic_name(topic)   # namespace and remapping applied
@@ -136,6 +151,30 @@ class RecorderNode(Node):
             f'recording {len(pairs)} topics to {values["output_dir"]} '
             f'({values["storage_id"]}, {values["segment_duration_s"]} s segments): '
             + ', '.join(self._subscriptions_by_topic))
+
+    # ------------------------------------------------------------------ readiness
+
+    def matched_publishers(self) -> dict[str, int]:
+        """Publishers DDS has matched to each recorded topic's subscription."""
+        return {t: sub.get_publisher_count() for t, sub in self._subscriptions_by_topic.items()}
+
+    def publish_status_if_changed(self) -> None:
+        """Publish the matched publisher counts when they changed (at most every STATUS_POLL_S)."""
+        now = time.monotonic()
+        if now < self._next_status_poll:
+            return
+        self._next_status_poll = now + STATUS_POLL_S
+        matched = self.matched_publishers()
+        counts = tuple(matched.values())
+        if counts == self._matched:
+            return
+        self._matched = counts
+        status = DiagnosticStatus(level=DiagnosticStatus.OK,
+                                  name=self.get_fully_qualified_name(),
+                                  message='matched publishers per recorded topic',
+                                  hardware_id=str(self._writer.out_dir))
+        status.values = [KeyValue(key=t, value=str(n)) for t, n in matched.items()]
+        self._status_pub.publish(status)
 
     # ------------------------------------------------------------------ recording
 
@@ -187,6 +226,7 @@ class RecorderNode(Node):
             while rclpy.ok() and not self._stop_requested:
                 executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
                 self._writer.flush_if_due()
+                self.publish_status_if_changed()
             # drain: write what DDS delivers after the stop request, until it goes quiet
             deadline = time.monotonic() + DRAIN_MAX_S
             count, quiet_since = self._writer.message_count, time.monotonic()
