@@ -18,7 +18,6 @@ overlay:
   bbh_sim:
     ros__parameters:
       duration_s: 8.0
-      startup_settle_s: 2.0                   # wall clock after the graph connected: lets DDS match the recorder on a loaded machine
   bbh_controller:
     ros__parameters:
       input: hopper_state                     # issue 4: the controller reads the estimator

@@ -15,7 +15,6 @@ overlay:
   bbh_sim:
     ros__parameters:
       duration_s: 7.0
-      startup_settle_s: 2.0                   # wall clock after the graph connected: lets DDS match the recorder on a loaded machine
       settle_s: 1.5                           # extra spring/ground damping for 1.5 s: the robot stands still before the sine (§4.3.2)
   bbh_controller:
     ros__parameters:
