@@ -41,3 +41,22 @@ def test_bad_input_is_named():
         analyse_hopping(T, np.full_like(T, np.nan))
     with pytest.raises(ValueError, match='settle_s'):
         analyse_hopping(T[:100], np.zeros(100))
+
+
+def test_40_hz_ripple_does_not_split_cycles():
+    """Full-model l_s: a 3 Hz bounce with the 40 Hz dither/backlash ripple on top (~3 mm ptp
+    measured on BBH2 with 10 % dither and the hip loop at K_p = 320 1/m).  Counting the raw signal's mean
+    crossings reads each ripple wiggle as a cycle (6.4 Hz was reported for this); the
+    low-passed cycle detection finds the bounce.  Lift-off is still judged on the raw l_s."""
+    bounce = 12.9e-3 + 3e-3 * np.sin(2 * np.pi * 3.0 * T)
+    ripple = 1.5e-3 * np.sin(2 * np.pi * 40.0 * T)
+    raw = analyse_hopping(T, bounce + ripple, min_amplitude_m=1.5e-3, smoothing_cutoff_hz=None)
+    m = analyse_hopping(T, bounce + ripple, min_amplitude_m=1.5e-3)
+    assert raw.frequency_hz > 3.3                           # the old reading is off
+    assert m.frequency_hz == pytest.approx(3.0, rel=0.01)
+    assert m.amplitude_m == pytest.approx(3e-3, rel=0.02)
+    assert m.lift_off_fraction == 0.0
+    hop = np.maximum(0.0, 5e-3 + 25e-3 * np.sin(2 * np.pi * 2.0 * T)) + np.where(
+        T % 0.5 < 0.2, ripple, 0.0)
+    h = analyse_hopping(T, hop, min_amplitude_m=1.5e-3)
+    assert h.frequency_hz == pytest.approx(2.0, rel=0.01) and h.lift_off_fraction == 1.0
