@@ -11,7 +11,7 @@ bbh_controller:
       average_ki_per_s_m: 120.0                 # Table 5.2: K_i of the BBH2 leg position loop
       roll_kp_per_m: 320.0                      # estimate: as the average loop (Table 5.2); Fig 4.11 gives no roll gains
       roll_ki_per_s_m: 120.0                    # estimate: as the average loop (Table 5.2)
-      hip_kp_per_m: 320.0                       # estimate: as the leg loop (Table 5.2); no hip gain in the thesis
+      hip_kp_per_m: 150.0                       # estimate: no hip gain in the thesis (Paper 3 §15: "held by a PI controller" at 45 deg). Criterion: the hold must stay quiet under the leg dither. The §4.3.1 dither (120 Hz sampled at 1 kHz) repeats every 25 samples; through the 0.2 A valve backlash (Paper 3 Table 3) that puts a 40 Hz component on the leg valves, and with the leg gain 320 (Table 5.2) the hip locks onto it: a 40 Hz, +/-2 mm hip oscillation (1.0-1.2 mm rms above 15 Hz, standing, S = 0) that shakes the body (~3 mm ptp on l_s) and drains the hop. 250: 0.13, 200: 0.08-0.20, 150 and 100: 0.06 mm rms, the floor set by the legs' own dither motion; 150 is the largest of these at the floor. Without dither 320 is quiet (0.02 mm)
       hip_ki_per_s_m: 120.0                     # estimate: as the leg loop (Table 5.2)
       roll_demand_m: 0.0                        # §4.3.1: zero roll demand synchronises the legs
       hip_demand_m: 0.0                         # Paper 3 §15: 45 deg hip angle with the hip actuator at mid-stroke (estimator thigh_angle_at_mid_rad)

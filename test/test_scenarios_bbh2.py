@@ -17,28 +17,32 @@ DOMAIN_SELF_EXCITED, DOMAIN_SINE = 160, 161
 SELF_EXCITED_S = (0.0, 0.01, 0.03)        # §5.2.3: S = 0 (Fig 5.17), 0.01 and 0.03 (Fig 5.16)
 SINE_HZ = (1.0, 3.0)                      # §4.3.2: 1 Hz (Fig 4.13) and 3 Hz (Fig 4.15)
 DURATION_S = 6.0                          # 2 s standing, then 4 s of the experiment
+SELF_EXCITED_START_S = 3.5                # bbh2_self_excited analyses steady state (8 s on); these
+                                          # shortened runs look at the build-up from 1.5 s after engaging
 
 
-def _run(name, values, domain, tmp_path_factory):
+def _run(name, values, domain, tmp_path_factory, analysis_start_s=None):
     from bbh_tools import scenarios
     from bbh_tools.scenario_analysis import hopping_metrics, hopping_series
     from bbh_tools.scenario_runner import run_graph_point
     sc = scenarios.load(REPO, name)
     sc.overlay['bbh_sim']['ros__parameters']['duration_s'] = DURATION_S
+    start = sc.analysis_start_s if analysis_start_s is None else analysis_start_s
     out = {}
     for v in values:
         run_dir = tmp_path_factory.mktemp(f'{name}_{v:g}')
         bag = run_graph_point(sc, v, run_dir, domain, install=INSTALL)
         series = hopping_series(bag)
         out[v] = {'bag': bag, 'series': series, 'log': (run_dir / 'logs' / 'sim.log').read_text(),
-                  'metrics': hopping_metrics(series, sc.analysis_start_s)}
-        assert series.time_s[0] < sc.analysis_start_s - 0.5
+                  'metrics': hopping_metrics(series, start)}
+        assert series.time_s[0] < start - 0.5
     return sc, out
 
 
 @pytest.fixture(scope='module')
 def self_excited(tmp_path_factory):
-    return _run('bbh2_self_excited', SELF_EXCITED_S, DOMAIN_SELF_EXCITED, tmp_path_factory)
+    return _run('bbh2_self_excited', SELF_EXCITED_S, DOMAIN_SELF_EXCITED, tmp_path_factory,
+                SELF_EXCITED_START_S)
 
 
 @pytest.fixture(scope='module')
@@ -86,28 +90,32 @@ def test_self_excited_bags_are_lockstep_and_estimated(self_excited):
 
 
 def test_self_excited_hopping_rises_with_saturation(self_excited):
-    """§5.2.3: l_s amplitude rises with S, the hop frequency falls; S = 0 keeps oscillating.
+    """§5.2.3: l_s amplitude rises with S but not in proportion, the hop frequency falls; the
+    robot hops at S = 0.01 (thesis: 2.25 Hz); S = 0 keeps oscillating without hopping.
 
-    Measured (6 s runs, metrics from 3.5 s): S = 0: 3.1 mm, S = 0.01: 8.2 mm at 3.0 Hz, no
-    lift-off; S = 0.03: 22 mm at 2.2 Hz, lift-off every cycle, feet in the air 44% of the
-    time.  The thesis hopped at S = 0.01 (2.25 Hz); the full model lifts off only from about
-    S = 0.02 (see ./bbh run bbh2_lift_off_threshold).
+    Measured in-process (6 s runs, metrics from 3.5 s): S = 0: 3.0 mm at 3.0 Hz, no lift-off;
+    S = 0.01: 16.7 mm at 2.7 Hz, lift-off every cycle (still building up); S = 0.03: 26.5 mm
+    at 1.9 Hz.  The full model lifts off from S = 0.004 (./bbh run bbh2_lift_off_threshold):
+    the controller moves the leg-actuator piston, which moves the toe 3.5x as far, while
+    the describing function's S_t = 0.0133 is for the body-referred simple model.
     """
     sc, runs = self_excited
     m = {v: runs[v]['metrics'] for v in SELF_EXCITED_S}
     amp = [m[v]['spring_displacement_amplitude_m'] for v in SELF_EXCITED_S]
     print({v: (m[v]['hop_frequency_hz'], m[v]['spring_displacement_amplitude_m'],
                m[v]['lift_off_fraction'], m[v]['flight_fraction_truth']) for v in m})
-    assert all(b > 1.5 * a for a, b in zip(amp[:-1], amp[1:]))
+    assert all(b > 1.2 * a for a, b in zip(amp[:-1], amp[1:]))
+    assert amp[2] < 2.0 * amp[1]           # tripling S does not double l_s (§5.2.3: not proportional)
     assert m[0.03]['hop_frequency_hz'] < m[0.01]['hop_frequency_hz']
     # S = 0: no hopping drive at all, still an oscillation of l_s at the end
     s0 = runs[0.0]['series']
     late = s0.time_s >= DURATION_S - 1.0
     assert np.ptp(s0.spring_displacement_m[late, 0]) > 2e-3
-    assert m[0.0]['lift_off_fraction'] == 0.0 and m[0.01]['lift_off_fraction'] == 0.0
-    # S = 0.03 hops: the foot leaves the ground every cycle (sim truth and l_s agree)
-    assert m[0.03]['lift_off_fraction'] >= 0.8
-    assert m[0.03]['flight_fraction_truth'] > 0.2
+    assert m[0.0]['lift_off_fraction'] == 0.0
+    # S = 0.01 and 0.03 hop: the foot leaves the ground every cycle (sim truth and l_s agree)
+    for v in (0.01, 0.03):
+        assert m[v]['lift_off_fraction'] >= 0.8
+        assert m[v]['flight_fraction_truth'] > 0.2
 
 
 def test_sine_bags_are_lockstep_and_estimated(sine):

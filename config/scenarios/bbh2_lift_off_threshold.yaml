@@ -6,14 +6,14 @@ scenario:
   params: [config/bbh2.yaml, config/controllers_bbh2.yaml]
   runner: in_process
   analysis: hopping
-  analysis_start_s: 3.5                       # as bbh2_self_excited
+  analysis_start_s: 12.0                      # near the threshold the hops build up slowly (S = 0.004: none before 8 s, every cycle after 12 s)
   sweep:
     parameter: bbh_controller.self_excited.saturation_limit
-    values: [0.008, 0.010, 0.011, 0.012, 0.013, 0.014, 0.015, 0.016, 0.017, 0.018, 0.019, 0.020, 0.022, 0.025]
+    values: [0.002, 0.003, 0.0035, 0.004, 0.0045, 0.005, 0.006, 0.0075, 0.010, 0.0133, 0.020]   # threshold near S_t / lever = 0.0132 / 3.48 (README "Scenarios")
 overlay:
   bbh_sim:
     ros__parameters:
-      duration_s: 8.0
+      duration_s: 20.0
   bbh_controller:
     ros__parameters:
       controller: self_excited

@@ -8,7 +8,7 @@ scenario:
   runner: graph
   graph: estimator_chain
   analysis: hopping
-  analysis_start_s: 3.5                       # 1.5 s after engaging: the limit cycle has built up
+  analysis_start_s: 8.0                       # 6 s after engaging: steady state (hop frequency and l_s amplitude within 2% of the 8-20 s values, in-process)
   sweep:
     parameter: bbh_controller.self_excited.saturation_limit
     values: [0.0, 0.01, 0.02, 0.03]           # §5.2.3: S = 0 (Fig 5.17) and 0.01-0.03 (Fig 5.16)
@@ -17,7 +17,7 @@ scenario:
 overlay:
   bbh_sim:
     ros__parameters:
-      duration_s: 8.0
+      duration_s: 14.0                        # 6 s of steady hopping (about 12 hops) after the build-up
       startup_settle_s: 2.0                   # wall clock after the graph connected: lets DDS match the recorder on a loaded machine
   bbh_controller:
     ros__parameters:

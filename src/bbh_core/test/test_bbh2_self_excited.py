@@ -1,0 +1,127 @@
+"""Self-excited hopping of the full BBH2 model on the vertical rig against §5.2.3 / Paper 3 §17.
+
+The runs are the in-process loop of ``bbh2_self_excited`` (sensor emulation, calibration,
+the self_excited controller with the shipped gains): 5 mm drop, 2 s on the modal hold,
+then the controller engages with F_0 the mean leg force of the last 0.5 s.  Numbers
+measured with these tests are quoted in the docstrings; the assertions encode the thesis
+figures (with the ±15 % acceptance band) or a physical argument.
+"""
+import math
+
+import numpy as np
+import pytest
+
+from bbh_core.analysis import describing_function as dfa
+from bbh_core.analysis.hopping import analyse_hopping
+from bbh_core.experiments import run_switched
+
+from test_controllers_bbh2 import config_values
+
+ENGAGE_S = 2.0                  # config/scenarios/bbh2_self_excited.yaml
+STEADY_S = 8.0                  # 6 s after engaging the hopping limit cycle is steady
+MIN_CYCLE_M = 1.5e-3            # bbh_tools.scenario_analysis.MIN_CYCLE_AMPLITUDE_M
+THESIS_HZ = {0.01: 2.25, 0.02: 2.15}   # §5.2.3: measured hop frequencies
+
+
+def _run(robot, saturation, duration_s):
+    v = config_values(**{'controller': 'self_excited',
+                         'self_excited.saturation_limit': saturation,
+                         'self_excited.engage_s': ENGAGE_S,
+                         'self_excited.bias_window_s': 0.5})
+    return run_switched(robot, v, 'self_excited', [], duration_s)
+
+
+def _metrics(trace, start_s):
+    keep = trace.time_s >= start_s
+    return analyse_hopping(trace.time_s[keep], trace.spring_extension_m[keep], settle_s=0.0,
+                           min_amplitude_m=MIN_CYCLE_M)
+
+
+@pytest.fixture(scope='module')
+def steady(bbh2):
+    return {s: _metrics(_run(bbh2, s, 14.0), STEADY_S) for s in THESIS_HZ}
+
+
+def test_hop_frequency_is_the_measured_one_within_15_percent(steady):
+    """§5.2.3: 2.25 Hz at S = 0.01, 2.15 Hz at S = 0.02, the frequency falling a little with S.
+
+    Measured (8-14 s): S = 0.01: 2.00 Hz, S = 0.02: 1.90 Hz (-11 %, -12 %), l_s 25.5 mm
+    amplitude (51 mm peak, static 12.9 mm) for both, lift-off in every cycle.  The model's
+    hops are higher than the robot's: each stance ends with the leg valves fully open and
+    the pistons pushed back, i.e. the hop is limited by the actuator's force capacity
+    P_s (A_p - A_a) = 800 N, so the flight is longer and the frequency lower.
+    """
+    for s, f_thesis in THESIS_HZ.items():
+        m = steady[s]
+        print(f'S = {s}: {m.frequency_hz:.3f} Hz, {1e3 * m.amplitude_m:.1f} mm, '
+              f'lift-off {m.lift_off_fraction:.2f}')
+        assert m.lift_off_fraction >= 0.9
+        assert m.frequency_hz == pytest.approx(f_thesis, rel=0.15)
+    assert steady[0.02].frequency_hz < steady[0.01].frequency_hz
+    # "doubling the saturation limit is not doubling the spring displacement"
+    assert steady[0.02].amplitude_m < 1.5 * steady[0.01].amplitude_m
+
+
+def test_lift_off_threshold_is_the_describing_function_one_over_the_leg_lever(bbh2,
+                                                                             bbh2_standing):
+    """Eqs 5-36..5-38 are for the simple model, whose actuator x moves the body directly.
+    On the robot the controller moves the leg-actuator piston, and the leg lever moves the
+    toe r = (sum of leg actuator forces) / (weight) times as far (virtual work, standing
+    statics: r = 3.48).  Above the saturation the loop acts as a relay whose output is set
+    by S alone, so the body-referred drive is r times the simple model's and the full
+    model should lift off from S_t / r = 0.0038.
+
+    Measured after 12 s: S = 0.002, 0.003: no lift-off (l_s 2.4-5.6 mm); S = 0.004: 95 %
+    of cycles, 0.005: every cycle (small hops, 2.95 Hz, 14.7 mm); 0.0075 and up: the
+    large hops at ~2 Hz.
+    """
+    snap = bbh2_standing.snapshot()
+    act = bbh2.actuators[0]
+    legs = [bbh2.actuator_names.index(n) for n in ('left_leg', 'right_leg')]
+    force = sum(snap.piston_pressure_pa[i] * act.piston_area_m2
+                - bbh2.supply_pressure_pa * act.annulus_area_m2 for i in legs)   # Paper 3 eq 17
+    lever = force / (bbh2.mechanism.total_mass_kg * bbh2.rig.gravity_m_s2)
+    s_full = dfa.lift_off_threshold().saturation_threshold / lever
+    print(f'lever {lever:.2f}, expected threshold {s_full:.4f}')
+    assert 3.0 < lever < 4.0
+    below = _metrics(_run(bbh2, 0.6 * s_full, 20.0), 12.0)
+    above = _metrics(_run(bbh2, 1.4 * s_full, 20.0), 12.0)
+    print('below', below.lift_off_fraction, below.amplitude_m, 'above', above.lift_off_fraction,
+          above.amplitude_m)
+    assert below.lift_off_fraction == 0.0 or math.isnan(below.lift_off_fraction)
+    assert above.lift_off_fraction >= 0.9
+
+
+def _low_passed_ptp_per_2_s(trace):
+    from scipy.signal import butter, sosfiltfilt
+    ls = sosfiltfilt(butter(2, 10.0, fs=1.0 / (trace.time_s[1] - trace.time_s[0]),
+                            output='sos'), trace.spring_extension_m[:, 0])
+    n = int(round(2.0 / (trace.time_s[1] - trace.time_s[0])))
+    return np.array([np.ptp(ls[i:i + n]) for i in range(n, len(ls) - n + 1, n)])
+
+
+def test_s0_oscillation_is_sustained_with_compressible_oil_and_dies_with_rigid_oil(
+        bbh2_values):
+    """§5.2.3 / Fig 5.17: at S = 0 (the modal hold with its dither, no force feedback) the
+    robot keeps oscillating; Paper 3 §17: because of the oil compressibility.
+
+    Measured, l_s peak-to-peak (10 Hz low-pass) per 2 s from 2 s to 24 s: nominal oil
+    14.8, 7.1, 3.6, 5.3, 9.7, 12.3, 5.6, 6.6, 5.5, 3.8, 3.5 mm (irregular bursts of the
+    3 Hz bounce, never lifting off); 30x bulk modulus 14.6, 7.2, 3.6, 1.8, 0.9, 0.5, 0.2,
+    0.1 mm, halving every 2 s.  In this model the compliant oil is necessary but not
+    sufficient: without the dither the S = 0 ring decays with either oil.
+    """
+    from bbh_core.params import RobotParams
+    out = {}
+    for scale, substeps in ((1.0, 4), (30.0, 12)):
+        v = dict(bbh2_values)
+        v.update({'hydraulics.bulk_modulus_pa': 1.4e9 * scale,
+                  'timing.integration_substeps': substeps})
+        out[scale] = _low_passed_ptp_per_2_s(_run(RobotParams.from_values(v), 0.0, 24.0))
+    print('l_s ptp per 2 s [mm]: nominal', np.round(1e3 * out[1.0], 1),
+          'rigid', np.round(1e3 * out[30.0], 1))
+    nominal, rigid = out[1.0], out[30.0]
+    assert np.all(nominal[-5:] > 2e-3)                     # still going after 14-24 s
+    assert np.all(np.diff(rigid[:-3]) < 0.0)               # dies away
+    assert rigid[-1] < 0.02 * rigid[0] and rigid[-1] < 0.2e-3
+    assert nominal[-5:].min() > 5.0 * rigid[-5:].max()
