@@ -16,7 +16,12 @@ from hw_harness import Probe, diag_values
 
 DOMAIN = 162
 DURATION_S = 5.0
-SATURATION = 0.03              # §5.2.3: hops every cycle on the full model (README "Scenarios")
+SATURATION = 0.02              # §5.2.3: hops every cycle on the full model (README "Scenarios").
+                               # After the watchdog's null the 0.2 A backlash holds each spool where
+                               # it was (up to +/-0.1 open); a leg valve left open to tank retracts
+                               # the legs in flight (regenerative circuit) and the robot lands folded:
+                               # in-process, nulled at 4.0-4.3 s, S = 0.03 falls at 4.55-4.66 s,
+                               # S = 0.02 only after 4.95 s (DURATION_S = 5 s)
 KILL_PERIOD = 4000             # 2 s after engagement at 2.0 s: well into hopping
 WATCHDOG_PERIODS = 3           # config/bbh2.yaml bbh_hw watchdog default (issue 5)
 TAIL = 20                      # periods the recorder may still have in flight at the end
