@@ -108,8 +108,8 @@ def test_s0_oscillation_is_sustained_with_compressible_oil_and_dies_with_rigid_o
     Measured, l_s peak-to-peak (10 Hz low-pass) per 2 s from 2 s to 24 s: nominal oil
     14.8, 7.1, 3.6, 5.3, 9.7, 12.3, 5.6, 6.6, 5.5, 3.8, 3.5 mm (irregular bursts of the
     3 Hz bounce, never lifting off); 30x bulk modulus 14.6, 7.2, 3.6, 1.8, 0.9, 0.5, 0.2,
-    0.1 mm, halving every 2 s.  In this model the compliant oil is necessary but not
-    sufficient: without the dither the S = 0 ring decays with either oil.
+    0.1 mm, halving every 2 s.  Without the dither the nominal oil still keeps about 1.9 mm
+    ptp going (rigid oil: decays to 0 the same way); the dither's hunting makes it burstier.
     """
     from bbh_core.params import RobotParams
     out = {}
@@ -125,3 +125,28 @@ def test_s0_oscillation_is_sustained_with_compressible_oil_and_dies_with_rigid_o
     assert np.all(np.diff(rigid[:-3]) < 0.0)               # dies away
     assert rigid[-1] < 0.02 * rigid[0] and rigid[-1] < 0.2e-3
     assert nominal[-5:].min() > 5.0 * rigid[-5:].max()
+
+
+def test_hip_hold_stays_quiet_under_the_leg_dither(bbh2):
+    """config/controllers_bbh2.yaml hip_kp_per_m: the §4.3.1 dither (10 %, 120 Hz sampled at
+    1 kHz, a 25-sample pattern) reaches the hip through the valve backlash as 40 Hz.  At the
+    leg gain 320 1/m the hip locks onto it: measured 1.0-1.2 mm rms above 15 Hz (±2 mm),
+    against 0.06 mm at the shipped 150 1/m (the floor set by the legs' own dither motion).
+
+    S = 0, 3-7 s (standing on the hold after the drop).
+    """
+    from scipy.signal import butter, sosfiltfilt
+    sos = butter(4, 15.0, 'high', fs=1000.0, output='sos')
+    hip = bbh2.actuator_names.index('hip')
+    rms = {}
+    for kp in (150.0, 320.0):
+        v = config_values(**{'controller': 'self_excited', 'self_excited.saturation_limit': 0.0,
+                             'self_excited.engage_s': ENGAGE_S,
+                             'self_excited.bias_window_s': 0.5, 'modal.hip_kp_per_m': kp})
+        tr = run_switched(bbh2, v, 'self_excited', [], 7.0)
+        hf = sosfiltfilt(sos, tr.piston_position_m[:, hip])
+        rms[kp] = float(np.std(hf[tr.time_s >= 3.0]))
+    print('hip rms above 15 Hz [mm]:', {k: round(1e3 * x, 3) for k, x in rms.items()})
+    assert config_values()['modal.hip_kp_per_m'] == 150.0
+    assert rms[150.0] < 0.15e-3
+    assert rms[320.0] > 5.0 * rms[150.0]
