@@ -150,3 +150,31 @@ def test_hip_hold_stays_quiet_under_the_leg_dither(bbh2):
     assert config_values()['modal.hip_kp_per_m'] == 150.0
     assert rms[150.0] < 0.15e-3
     assert rms[320.0] > 5.0 * rms[150.0]
+
+
+def test_softer_effective_oil_turns_the_pi_hold_oscillation_into_momentary_hops(bbh2_values):
+    """§5.2.3 / Paper 3 §17 (Fig 5.17): "at each touch-down ... the actuator piston retracting
+    slightly due to the compressibility of the oil ... As these oscillations build in
+    amplitude, the foot may leave the ground momentarily."  PI hold (Table 5.2, no dither),
+    2 mm drop, 12 s, as test_bbh2_plant.test_oil_compressibility_keeps_an_oscillation_going.
+
+    The shipped B = 1.4 GPa (B/V_t = the stiff-system elastance of Paper 1 Table 3, which is
+    the oil alone) keeps 5-11 mm of body motion going without lift-off.  §4.2.1 says BBH2's
+    B includes the hose expansion, so the effective value is lower; the thesis gives no
+    number.  Measured with 0.5 GPa: body 35-57 mm ptp per second to the end, airborne
+    54-222 ms in every second (the momentary lift-off of Fig 5.17); 0.7 GPa: airborne only
+    in the first 3 s, then decaying to 3.8 mm; 1.4 GPa: airborne only in the first second.
+    """
+    from bbh_core import robot_runs as rr
+    from bbh_core.params import RobotParams
+    airborne = {}
+    for bulk in (1.4e9, 0.5e9):
+        v = dict(bbh2_values)
+        v.update({'hydraulics.bulk_modulus_pa': bulk, 'rig.initial_clearance_m': 0.002})
+        tr = rr.run_position_control(RobotParams.from_values(v), [rr.constant(0.0)] * 3, 12.0,
+                                     320.0, 120.0)
+        air = (tr.normal_force_n <= 0.0).any(axis=1)
+        airborne[bulk] = np.array([air[s * 1000:(s + 1) * 1000].sum() for s in range(12)])
+    print('airborne ms per s: 1.4 GPa', airborne[1.4e9], '0.5 GPa', airborne[0.5e9])
+    assert np.all(airborne[1.4e9][2:] == 0)
+    assert np.all(airborne[0.5e9][2:] > 20)
