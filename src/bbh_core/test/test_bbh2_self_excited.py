@@ -37,29 +37,43 @@ def _metrics(trace, start_s):
                            min_amplitude_m=MIN_CYCLE_M)
 
 
+def _touchdown_frequency_hz(trace, start_s):
+    """1 / median time between touchdowns of the first foot (sim truth) after ``start_s``."""
+    c = trace.in_contact[:, 0] & (trace.time_s >= start_s)
+    td = trace.time_s[1:][c[1:] & ~c[:-1]]
+    return 1.0 / float(np.median(np.diff(td))) if len(td) > 2 else float('nan')
+
+
 @pytest.fixture(scope='module')
 def steady(bbh2):
-    return {s: _metrics(_run(bbh2, s, 14.0), STEADY_S) for s in THESIS_HZ}
+    out = {}
+    for s in THESIS_HZ:
+        tr = _run(bbh2, s, 14.0)
+        out[s] = _metrics(tr, STEADY_S), _touchdown_frequency_hz(tr, STEADY_S)
+    return out
 
 
 def test_hop_frequency_is_the_measured_one_within_15_percent(steady):
     """§5.2.3: 2.25 Hz at S = 0.01, 2.15 Hz at S = 0.02, the frequency falling a little with S.
 
-    Measured (8-14 s): S = 0.01: 2.00 Hz, S = 0.02: 1.90 Hz (-11 %, -12 %), l_s 25.5 mm
+    Measured (8-14 s): S = 0.01: 2.00 Hz, S = 0.02: 1.90 Hz (-11 %, -12 %; the same from
+    touchdown to touchdown as from the l_s cycles), l_s 25.5 mm
     amplitude (51 mm peak, static 12.9 mm) for both, lift-off in every cycle.  The model's
     hops are higher than the robot's: each stance ends with the leg valves fully open and
     the pistons pushed back, i.e. the hop is limited by the actuator's force capacity
     P_s (A_p - A_a) = 800 N, so the flight is longer and the frequency lower.
     """
     for s, f_thesis in THESIS_HZ.items():
-        m = steady[s]
-        print(f'S = {s}: {m.frequency_hz:.3f} Hz, {1e3 * m.amplitude_m:.1f} mm, '
-              f'lift-off {m.lift_off_fraction:.2f}')
+        m, f_td = steady[s]
+        print(f'S = {s}: {m.frequency_hz:.3f} Hz (touchdowns {f_td:.3f} Hz), '
+              f'{1e3 * m.amplitude_m:.1f} mm, lift-off {m.lift_off_fraction:.2f}')
         assert m.lift_off_fraction >= 0.9
         assert m.frequency_hz == pytest.approx(f_thesis, rel=0.15)
-    assert steady[0.02].frequency_hz < steady[0.01].frequency_hz
+        assert f_td == pytest.approx(m.frequency_hz, rel=0.02)   # l_s cycles are the hops
+    m1, m2 = steady[0.01][0], steady[0.02][0]
+    assert m2.frequency_hz < m1.frequency_hz
     # "doubling the saturation limit is not doubling the spring displacement"
-    assert steady[0.02].amplitude_m < 1.5 * steady[0.01].amplitude_m
+    assert m2.amplitude_m < 1.5 * m1.amplitude_m
 
 
 def test_lift_off_threshold_is_the_describing_function_one_over_the_leg_lever(bbh2,
