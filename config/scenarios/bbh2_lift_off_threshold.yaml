@@ -6,7 +6,7 @@ scenario:
   params: [config/bbh2.yaml, config/controllers_bbh2.yaml]
   runner: in_process
   analysis: hopping
-  analysis_start_s: 12.0                      # near the threshold the hops build up slowly (S = 0.004: none before 8 s, every cycle after 12 s)
+  analysis_start_s: 12.0                      # near the threshold the hops build up slowly (S = 0.004: no lift-off over 3.5-8 s, 95 % of cycles over 12-20 s)
   sweep:
     parameter: bbh_controller.self_excited.saturation_limit
     values: [0.002, 0.003, 0.0035, 0.004, 0.0045, 0.005, 0.006, 0.0075, 0.010, 0.0133, 0.020]   # threshold near S_t / lever = 0.0132 / 3.48 (README "Scenarios")
