@@ -23,7 +23,7 @@ import numpy as np
 from ..params import ParamSpec, ParamsError, RobotParams, validate
 from .contact import HopEvent, LegPhaseDetector
 from .kinematics import (AccumulatorLegSpring, ArticulatedLegGeometry, ArticulatedLegKinematics,
-                         HipCrank)
+                         HipCrank, legs_state)
 from .signals import FilteredDerivative
 
 LEG_KINDS = ('articulated', 'telescopic')
@@ -185,6 +185,9 @@ class HopperEstimator:
         self.piston_area_m2 = np.array([a.piston_area_m2 for a in acts])
         self.annulus_area_m2 = np.array([a.annulus_area_m2 for a in acts])
         self.supply_pressure_pa = robot.supply_pressure_pa
+        self._supply_force_n = self.supply_pressure_pa * self.annulus_area_m2   # P_s A_a
+        self._leg_list = self.leg_index.tolist()
+        self._hip_xy = (float(self.hip_in_body_m[0]), float(self.hip_in_body_m[1]))
         if self.leg_kind == 'telescopic':
             leg_acts = [acts[i] for i in self.leg_index]
             missing = [a.name for a in leg_acts if a.accumulator is None]
@@ -268,42 +271,51 @@ class HopperEstimator:
                 raise ValueError(f'need {self.n_legs} heel angles, got {len(heel)}')
         else:
             heel = None
-        ok = math.isfinite(float(y.sum()) + float(p.sum()) + body_pitch_rad
+        ys = y.tolist()
+        ok = math.isfinite(sum(ys) + sum(p.tolist()) + body_pitch_rad
                            + (sum(heel) if heel else 0.0))
         if not ok:
             raise ValueError(f'non-finite sensor reading at t={t_s}: positions {y.tolist()}, '
                              f'pressures {p.tolist()}, heel {heel}, pitch {body_pitch_rad}')
         vel = self._d_piston.update(y)
-        force = p * self.piston_area_m2 - self.supply_pressure_pa * self.annulus_area_m2  # eq 17
-        yl = [float(y[i]) for i in self.leg_index]
+        force = p * self.piston_area_m2 - self._supply_force_n        # Paper 3 eq 17
+        yl = [ys[i] for i in self._leg_list]
         phi = self.thigh_mid_rad if self.hip_crank is None else \
-            self.hip_crank.thigh_angle_rad(float(y[self.hip_index]))
+            self.hip_crank.thigh_angle_rad(ys[self.hip_index])
         cp, sp = math.cos(body_pitch_rad), math.sin(body_pitch_rad)
-        hx, hy = float(self.hip_in_body_m[0]), float(self.hip_in_body_m[1])
-        ls, feet = [], []
-        if self.leg_kind == 'telescopic':
+        hx, hy = self._hip_xy
+        if self.leg_kind == 'articulated':
+            # kinematics.legs_state: leg_state of every leg and the foot tips, one call
+            ls_arr = np.empty(self.n_legs)
+            feet_arr = np.empty((self.n_legs, 2))
+            alpha = heel_angle_rad if type(heel_angle_rad) is np.ndarray and \
+                heel_angle_rad.dtype == np.float64 else np.array(heel)
+            legs_state(y, self.leg_index, alpha, phi, self.bend_sign, self.tip_along_m,
+                       self.tip_normal_m, self.kin.legs_state_consts, hx, hy, cp, sp, ls_arr,
+                       feet_arr)
+            ls = ls_arr.tolist()
+            feet_x, feet_y = feet_arr[:, 0].tolist(), feet_arr[:, 1].tolist()
+        else:
             ls = self.gas_spring.spring_displacement_m(p[self.leg_index]).tolist()
-        for i in range(self.n_legs):
-            if self.leg_kind == 'articulated':
-                l_s, fx, fy = self.kin.leg_state(yl[i], heel[i], phi, self.bend_sign,
-                                                 self.tip_along_m, self.tip_normal_m)
-                ls.append(l_s)
-            else:
+            feet_x, feet_y = [], []
+            for i in range(self.n_legs):
                 length = self.telescopic_length_m + yl[i]
-                fx, fy = length * math.cos(phi), length * math.sin(phi)
-            bx, by = fx + hx, fy + hy
-            feet.append((cp * bx - sp * by, sp * bx + cp * by))
-        ls_arr = np.array(ls)
+                bx, by = length * math.cos(phi) + hx, length * math.sin(phi) + hy
+                feet_x.append(cp * bx - sp * by)
+                feet_y.append(sp * bx + cp * by)
+            ls_arr = np.array(ls)
+            feet_arr = np.array([feet_x, feet_y]).T.copy()
         ls_vel = self._d_spring.update(ls_arr)
-        vl = [float(vel[i]) for i in self.leg_index]
+        vs = vel.tolist()
+        vl = [vs[i] for i in self._leg_list]
         two = self.n_legs >= 2
         events = []
         for i, det in enumerate(self.detectors):
-            ev = det.update(t_s, ls[i], feet[i][0])
+            ev = det.update(t_s, ls[i], feet_x[i])
             if ev is not None:
                 events.append(ev)
-        mx = sum(f[0] for f in feet) / self.n_legs
-        my = sum(f[1] for f in feet) / self.n_legs
+        mx = sum(feet_x) / self.n_legs
+        my = sum(feet_y) / self.n_legs
         latest = self.detectors[0]
         for d in self.detectors[1:]:
             if d.last_touchdown_s > latest.last_touchdown_s or \
@@ -317,11 +329,11 @@ class HopperEstimator:
             average_velocity_m_s=sum(vl) / self.n_legs,
             roll_velocity_m_s=vl[0] - vl[1] if two else 0.0,
             stance=np.array([d.stance for d in self.detectors], dtype=bool),
-            foot_position_m=np.array(feet),
+            foot_position_m=feet_arr,
             virtual_leg_length_m=math.hypot(mx, my),
             virtual_leg_angle_rad=math.atan2(mx, -my),
             body_pitch_rad=body_pitch_rad,
-            hop_count=min(d.hops for d in self.detectors),
+            hop_count=min([d.hops for d in self.detectors]),
             last_touchdown_s=latest.last_touchdown_s, last_lift_off_s=latest.last_lift_off_s,
             last_stance_duration_s=latest.last_stance_duration_s,
             last_flight_time_s=latest.last_flight_time_s,

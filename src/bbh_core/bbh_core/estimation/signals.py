@@ -5,12 +5,23 @@ import math
 
 import numpy as np
 
+from .._jit import njit
+
+
+@njit
+def _derivative_step(x, x_prev, v, a, dt_s) -> None:
+    """v_i <- a v_i + (1 - a)(x_i - x_prev_i)/dt in place, element by element (vectors)."""
+    b = 1.0 - a
+    for i in range(x.shape[0]):
+        v[i] = a * v[i] + b * ((x[i] - x_prev[i]) / dt_s)
+
 
 class FilteredDerivative:
     """Backward difference through a first-order low-pass, discretised exactly (ZOH pole).
 
     v_k = a v_{k-1} + (1 − a) (x_k − x_{k-1}) / dt with a = exp(−2π f_c dt).
-    The first sample initialises x_{k-1} and gives v = 0.  Arrays of any shape.
+    The first sample initialises x_{k-1} and gives v = 0.  Arrays of any shape;
+    vectors of a constant length take a compiled step with the same operations.
     """
 
     def __init__(self, period_s: float, cutoff_hz: float):
@@ -30,6 +41,10 @@ class FilteredDerivative:
         if self._x is None:
             self._x = x
             self._v = np.zeros_like(x)
+            return self._v.copy()
+        if x.ndim == 1 and x.shape == self._x.shape:
+            _derivative_step(x, self._x, self._v, self.a, self.dt_s)
+            self._x = x
             return self._v.copy()
         raw = (x - self._x) / self.dt_s
         self._v = self.a * self._v + (1.0 - self.a) * raw
