@@ -163,6 +163,7 @@
       gravity_m_s2: 9.81                          # standard gravity
       initial_clearance_m: 0.005                  # estimate: dropped from 5 mm
       initial_pitch_rad: 0.0                      # estimate: body level
+      initial_forward_velocity_m_s: 0.0           # §5.3.3 / Fig 5.19 runs at -0.15 .. 0.24 m/s; planar rig only
     sensors:
       pot_volts_per_m: 50.0                       # Table 3.6 / §3.1.3.1: 5 V over 100 mm, 0 V at mid-stroke
       pot_range_m: 0.100                          # Table 3.6

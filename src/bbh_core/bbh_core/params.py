@@ -331,6 +331,9 @@ def mechanism_specs(values: Mapping[str, Any]) -> list[ParamSpec]:
         _f('rig.initial_clearance_m', 'height of the lowest foot above the ground at t = 0 [m]',
            0.0, exclusive=False),
         _f('rig.initial_pitch_rad', 'body pitch at t = 0 [rad]', default=0.0),
+        _f('rig.initial_forward_velocity_m_s',
+           'forward (x) velocity of the whole robot at t = 0 [m/s]; planar rig only',
+           default=0.0),
         ParamSpec('sensors.encoder_joints', 'str[]',
                   'joints read by incremental encoders (BBH2 heel encoders, §4.1)', default=()),
         ParamSpec('daq.encoder_joint_channels', 'int[]', 'encoder channel of each encoder joint',
@@ -548,6 +551,7 @@ class RigParams:
     initial_position_m: float | None
     initial_clearance_m: float | None = None
     initial_pitch_rad: float = 0.0
+    initial_forward_velocity_m_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -653,8 +657,13 @@ class RobotParams:
         if not robot_rig and abs(v['rig.initial_position_m']) > travel:
             raise ParamsError('rig.initial_position_m', f'outside the +/-{travel} m travel')
         if robot_rig:
+            vx0 = v['rig.initial_forward_velocity_m_s']
+            if vx0 != 0.0 and v['robot.rig'] != 'planar':
+                raise ParamsError('rig.initial_forward_velocity_m_s',
+                                  f'{vx0!r}: only the planar rig leaves x free '
+                                  f'(robot.rig is {v["robot.rig"]!r})')
             rig = RigParams(v['robot.rig'], None, v['rig.gravity_m_s2'], None,
-                            v['rig.initial_clearance_m'], v['rig.initial_pitch_rad'])
+                            v['rig.initial_clearance_m'], v['rig.initial_pitch_rad'], vx0)
         else:
             rig = RigParams(v['robot.rig'], v['rig.load_mass_kg'], v['rig.gravity_m_s2'],
                             v['rig.initial_position_m'])

@@ -687,6 +687,8 @@ class RobotPlant:
         q = self.initial_coordinates()
         self.y[:] = 0.0
         self.y[:self.n] = q
+        if self._base_dof[0] >= 0:          # the whole robot moving forward (planar rig)
+            self.y[self.n + self._base_dof[0]] = self.robot.rig.initial_forward_velocity_m_s
         forces = self.holding_forces_n(q)
         for a in range(self.na):
             prm = self.act[a]
