@@ -23,8 +23,8 @@ bbh_estimator:
       hip_base_point_m: [0.2404163, -0.0989949]   # estimate: config/bbh2.yaml actuators.hip.base_point_m (hip geometry not in the thesis)
       hip_rod_point_m: [0.0, 0.100]               # estimate: config/bbh2.yaml actuators.hip.rod_point_m, 100 mm crank
       hip_mid_stroke_length_m: 0.240              # estimate: config/bbh2.yaml actuators.hip.mid_stroke_length_m
-      on_threshold_m: 1.0e-3                      # estimate: ~17 encoder counts of l_s (0.045 deg/count x 75 mm = 0.06 mm, §3.1.3.2); 9.6 N of spring force
-      off_threshold_m: 0.3e-3                     # estimate: 5 counts above the flight floor; gives < 2 ms event timing on 0.25 m/s bounces (test_estimation)
+      on_threshold_m: 3.0e-3                      # estimate: above the in-flight ringing of the foot on the spring (full model, vertical rig: up to 2.4 mm at S = 0.01, 5 mm at S = 0.03 for < 20 ms); 1 mm gave 16 false touchdowns in 2.5 s of S = 0.01 hopping, 3 mm none; 29 N of spring force (9.62 N/mm, Paper 3 Table 2)
+      off_threshold_m: 0.5e-3                     # estimate: 8 encoder counts of l_s (0.045 deg/count x 75 mm = 0.06 mm, §3.1.3.2) above the flight floor
       min_phase_s: 0.02                           # estimate: a tenth of the ~0.15 s stance at 3 Hz (§4.3.2) rejects impact chatter
       velocity_window_s: 0.02                     # estimate: first 20 ms of stance for the touchdown velocity fit
       velocity_cutoff_hz: 50.0                    # estimate: 15x the 3 Hz hopping frequency (§4.3.2), 3 ms lag

@@ -89,6 +89,27 @@ def test_self_excited_bags_are_lockstep_and_estimated(self_excited):
         _check_estimator(run)
 
 
+def test_self_excited_bags_validate_the_estimator_events(self_excited):
+    """Issue 4, from the bags, against the simulator's contact flags (debounced: toe bounces
+    under 5 ms are chatter) from 1.5 s after engaging (3.5 s), hopping runs S = 0.01, 0.03.
+
+    Print-out for the note; asserted: no false or missed events, l_s RMS < 0.3 mm.
+    """
+    from bbh_tools.scenario_analysis import estimator_score
+    _, runs = self_excited
+    for v in (0.01, 0.03):
+        score = estimator_score(runs[v]['bag'], SELF_EXCITED_START_S)
+        n = len(score.touchdown_errors_s) // 2            # both legs hop alike
+        print(f'S = {v}: touchdown errors [ms] {np.round(1e3 * score.touchdown_errors_s[:n], 1)}, '
+              f'lift-off [ms] {np.round(1e3 * score.lift_off_errors_s[:n], 1)}, missed '
+              f'{score.missed_events}, false {score.false_events}, apex errors '
+              f'{np.round(score.apex_relative_errors[:len(score.apex_relative_errors) // 2], 3)}')
+        assert len(score.touchdown_errors_s) >= 4 and len(score.apex_relative_errors) >= 4
+        ok = score.meets_targets()
+        assert ok['spring_rms_below_0.3mm'], score.spring_rms_error_m
+        assert ok['no_false_or_missed_events'], (score.missed_events, score.false_events)
+
+
 def test_self_excited_hopping_rises_with_saturation(self_excited):
     """§5.2.3: l_s amplitude rises with S but not in proportion, the hop frequency falls; the
     robot hops at S = 0.01 (thesis: 2.25 Hz); S = 0 keeps oscillating without hopping.

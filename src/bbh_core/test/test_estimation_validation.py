@@ -116,3 +116,14 @@ def test_harness_detects_a_bad_estimator(bbh2_robot):
     score, _ = run_and_score(AnalyticHopper(est), bbh2_robot, est, Hold(), 2.0)
     ok = score.meets_targets()
     assert not ok['no_false_or_missed_events']
+
+
+def test_contact_chatter_is_not_a_phase():
+    from bbh_core.analysis.estimation import debounce_contact
+    c = np.array([1, 1, 1, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 1, 1, 0, 1, 1, 1, 1, 1, 1, 0],
+                 dtype=bool)
+    # 1-period contact in flight removed; 1-period gap in the stance filled
+    expect = np.array([1, 1, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 1, 1, 1, 1, 1, 1, 1, 1,
+                       0], dtype=bool)
+    np.testing.assert_array_equal(debounce_contact(c, 2), expect)
+    np.testing.assert_array_equal(debounce_contact(c, 1), c)

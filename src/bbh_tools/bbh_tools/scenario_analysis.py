@@ -136,3 +136,32 @@ def plot_spring_displacement(runs: list[tuple[str, HoppingSeries]], path: pathli
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def estimator_score(bag: pathlib.Path, start_s: float):
+    """Score the recorded estimate against the simulator's ground truth from ``start_s`` [s].
+
+    Reads the estimator's HopperState (l_s and its HopEvents) and the
+    simulator's BodyTruth (spring extension, contact flags, body height and
+    forward velocity) period by period, and scores them with
+    :func:`bbh_core.analysis.estimation.score_log` (issue 4 targets).
+
+    :raises ValueError: when the recording lacks either topic.
+    """
+    from bbh_core.analysis.estimation import score_log
+    from .bag import read_recording
+    data = read_recording(bag, topics=[TOPIC_HOPPER, TOPIC_BODY])
+    est = _last_per_period(data[TOPIC_HOPPER])
+    truth = _last_per_period(data[TOPIC_BODY])
+    ks = [k for k in sorted(est) if k in truth]
+    if not ks:
+        raise ValueError(f'{bag}: no periods with both {TOPIC_HOPPER} and {TOPIC_BODY}')
+    arr = {'time_s': np.array([_stamp_s(est[k]) for k in ks]),
+           'spring_est_m': np.array([list(est[k].spring_displacement_m) for k in ks]),
+           'spring_true_m': np.array([list(truth[k].spring_extension_m) for k in ks]),
+           'in_contact': np.array([list(truth[k].in_contact) for k in ks], dtype=bool),
+           'body_height_m': np.array([truth[k].body_pose.position.y for k in ks]),
+           'body_vx_m_s': np.array([truth[k].body_twist.linear.x for k in ks])}
+    events = [e for k in ks for e in est[k].events]
+    return score_log(arr, events, start_s)
+

@@ -32,6 +32,32 @@ from ..control.base import control_input_from_estimate
 
 #: an estimated event further than this from every true one is false [s]
 MATCH_WINDOW_S = 0.05
+#: true contact or flight runs shorter than this are impact chatter, not phases [s]: the toe
+#: bounces on the ground spring-damper (eqs 4-9/4-10) for 1-3 ms at touchdown
+CONTACT_CHATTER_S = 0.005
+
+
+def debounce_contact(in_contact: np.ndarray, n_periods: int) -> np.ndarray:
+    """Ground-truth contact flags (n,) without runs shorter than ``n_periods``.
+
+    Flight gaps shorter than that inside a contact are filled first (a bounce
+    within a stance), then contacts shorter than that are removed (a bounce
+    in flight).  Runs touching either end of the record are kept.
+    """
+    c = np.asarray(in_contact, dtype=bool).copy()
+    for value in (False, True):
+        i, n = 0, len(c)
+        while i < n:
+            if c[i] != value:
+                i += 1
+                continue
+            j = i
+            while j < n and c[j] == value:
+                j += 1
+            if i > 0 and j < n and j - i < n_periods:
+                c[i:j] = not value
+            i = j
+    return c
 
 
 @dataclass
@@ -110,18 +136,30 @@ def run_and_score(plant, robot, estimator, controller, duration_s: float,
         plant.step_period(np.clip(drive, -1.0, 1.0) * volts_per_drive)
     arr = {k: np.array(v) for k, v in log.items()}
     arr['events'] = events
-    return _score(arr, events, settle_s), arr
+    return score_log(arr, events, settle_s), arr
 
 
-def _score(arr: dict, events, settle_s: float) -> EstimatorScore:
+def score_log(arr: dict, events, settle_s: float) -> EstimatorScore:
+    """Score an estimator log against ground truth (a live run or a recording).
+
+    ``arr``: ``time_s`` (n,), ``spring_est_m`` / ``spring_true_m`` (n, n_legs) [m],
+    ``in_contact`` (n, n_legs) bool, ``body_height_m`` and ``body_vx_m_s`` (n,);
+    ``events``: objects with the fields of ``bbh_msgs/HopEvent`` (``kind``,
+    ``leg``, ``time_s``, ``apex_height_m``, ``touchdown_time_s``,
+    ``touchdown_velocity_m_s``).  Events and errors before ``settle_s`` are ignored.
+    The true contact flags are debounced first (:func:`debounce_contact`,
+    ``CONTACT_CHATTER_S``).
+    """
     t = arr['time_s']
     keep = t >= settle_s
     err = arr['spring_est_m'][keep] - arr['spring_true_m'][keep]
     td_e, lo_e, apex_e, vel_e = [], [], [], []
     missed = false = 0
     yb, vx = arr['body_height_m'], arr['body_vx_m_s']
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+    chatter = max(1, int(round(CONTACT_CHATTER_S / dt)))
     for leg in range(arr['in_contact'].shape[1]):
-        c = arr['in_contact'][:, leg].astype(int)
+        c = debounce_contact(arr['in_contact'][:, leg], chatter).astype(int)
         edge = np.diff(c)
         td_true = t[1:][edge == 1]
         lo_true = t[1:][edge == -1]

@@ -22,7 +22,8 @@ h = g T_f² / 8, which is the CoG apex above the mean of its lift-off and
 touchdown heights (equal in steady hopping); forward velocity at touchdown from the foot
 position relative to the body CoG (world frame) while the foot is planted:
 v = −d(x_foot − x_CoG)/dt, a least-squares slope over the first
-``velocity_window_s`` of stance.
+``velocity_window_s`` of stance, counted from the back-dated touchdown (the
+samples since then are kept, so a late decision does not shift the window).
 """
 from __future__ import annotations
 
@@ -89,6 +90,7 @@ class LegPhaseDetector:
         self.stance = False
         self._phase_start_s = -math.inf
         self._hist: deque = deque()
+        self._foot_hist: deque = deque()        # (t, foot_x_rel) of the last history_s
         self.last_touchdown_s = math.nan
         self.last_lift_off_s = math.nan
         self.last_touchdown_velocity_m_s = math.nan
@@ -144,6 +146,11 @@ class LegPhaseDetector:
         h.append((t_s, spring_displacement_m))
         while h and h[0][0] < t_s - self.history_s:
             h.popleft()
+        fh = self._foot_hist
+        if math.isfinite(foot_x_rel_m):
+            fh.append((t_s, foot_x_rel_m))
+            while fh and fh[0][0] < t_s - self.history_s:
+                fh.popleft()
         event = None
         dwell_ok = t_s - self._phase_start_s >= self.min_phase_s
         if not self.stance and spring_displacement_m > self.on_m and dwell_ok:
@@ -156,12 +163,13 @@ class LegPhaseDetector:
             self.last_touchdown_s = t_ev
             self.last_flight_time_s = flight
             self.last_apex_height_m = apex
-            self._vel_t, self._vel_x = [], []
+            # the velocity fit starts at the back-dated touchdown, not at the decision
+            window = [(t, x) for t, x in fh
+                      if t_ev - 1e-9 <= t <= t_ev + self.velocity_window_s]
+            self._vel_t = [t for t, _ in window]
+            self._vel_x = [x for _, x in window]
             self._velocity_done = False
             self.last_touchdown_velocity_m_s = math.nan
-            if math.isfinite(foot_x_rel_m):
-                self._vel_t.append(t_s)
-                self._vel_x.append(foot_x_rel_m)
             event = HopEvent('touchdown', self.leg, t_ev, t_s, flight_time_s=flight,
                              apex_height_m=apex)
         elif self.stance and spring_displacement_m < self.off_m and dwell_ok:
