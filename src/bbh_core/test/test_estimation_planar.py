@@ -13,7 +13,7 @@ Only the first landing of each drop is scored.  There is no balance controller
 (the §5.3 three-part controller is not on main), so the robot topples within
 about 1 s; on its later, pitching landings the toe slips by millimetres in the
 fit window and the planted-toe estimate no longer applies.  Measured first
-landings: errors 0.023, 0.014, 0.013, 0.009, 0.019 m/s for -0.15, -0.08, 0,
+landings: errors -0.029, -0.019, -0.018, -0.005, 0.000 m/s for -0.15, -0.08, 0,
 0.08, 0.24 m/s, toe slip < 1 mm in the window.
 """
 from __future__ import annotations
