@@ -41,6 +41,7 @@ BENCH_TOPICS = (
 #: Wall time the recorder gets after the simulator exits, before it is stopped [s]: under
 #: load it lags the lock-step chain by tens of periods, which a SIGINT would cut off.
 RECORDER_DRAIN_S = 1.0
+ABORT_WAIT_S = 3.0         # after SIGABRT: time for the faulthandler dump before SIGKILL [s]
 
 
 class GraphError(RuntimeError):
@@ -70,6 +71,7 @@ def node_environment(domain_id: int) -> dict[str, str]:
     env['ROS_DOMAIN_ID'] = str(domain_id)
     env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
     env['PYTHONUNBUFFERED'] = '1'
+    env['PYTHONFAULTHANDLER'] = '1'     # a node stuck at stop dumps its threads' stacks (SIGABRT)
     return env
 
 
@@ -122,7 +124,7 @@ class Graph:
             proc.send_signal(sig)
 
     def stop(self, timeout_s: float = 10.0) -> dict[str, int]:
-        """SIGINT every running node, then SIGKILL stragglers (``timeout_s`` each phase).
+        """SIGINT every running node, then SIGABRT and SIGKILL stragglers (``timeout_s`` each phase).
 
         The recorder goes first, while the publishers are still alive to
         deliver what is in flight; it drains its subscriptions and closes the
@@ -136,8 +138,7 @@ class Graph:
             try:
                 codes['recorder'] = recorder.wait(timeout=timeout_s)
             except subprocess.TimeoutExpired:
-                recorder.kill()
-                codes['recorder'] = recorder.wait()
+                codes['recorder'] = self._abort(recorder)
         # the other nodes get their own timeout: closing a long recording can take most of it
         deadline = time.monotonic() + timeout_s
         for proc in self.procs.values():
@@ -149,9 +150,18 @@ class Graph:
             try:
                 codes[role] = proc.wait(timeout=max(0.1, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
-                proc.kill()
-                codes[role] = proc.wait()
+                codes[role] = self._abort(proc)
         return codes
+
+    @staticmethod
+    def _abort(proc: subprocess.Popen) -> int:
+        """A node ignoring SIGINT: SIGABRT (its log gets every thread's stack), then SIGKILL."""
+        proc.send_signal(signal.SIGABRT)
+        try:
+            return proc.wait(timeout=ABORT_WAIT_S)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            return proc.wait()
 
     def __enter__(self) -> 'Graph':
         return self
