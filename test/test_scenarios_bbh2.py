@@ -13,7 +13,7 @@ import pytest
 
 from conftest import INSTALL, REPO
 
-DOMAIN_SELF_EXCITED, DOMAIN_SINE = 160, 161
+DOMAIN_SELF_EXCITED, DOMAIN_SINE, DOMAIN_STEADY = 160, 161, 163
 SELF_EXCITED_S = (0.0, 0.01, 0.03)        # §5.2.3: S = 0 (Fig 5.17), 0.01 and 0.03 (Fig 5.16)
 SINE_HZ = (1.0, 3.0)                      # §4.3.2: 1 Hz (Fig 4.13) and 3 Hz (Fig 4.15)
 DURATION_S = 6.0                          # 2 s standing, then 4 s of the experiment
@@ -21,12 +21,12 @@ SELF_EXCITED_START_S = 3.5                # bbh2_self_excited analyses steady st
                                           # shortened runs look at the build-up from 1.5 s after engaging
 
 
-def _run(name, values, domain, tmp_path_factory, analysis_start_s=None):
+def _run(name, values, domain, tmp_path_factory, analysis_start_s=None, duration_s=DURATION_S):
     from bbh_tools import scenarios
     from bbh_tools.scenario_analysis import hopping_metrics, hopping_series
     from bbh_tools.scenario_runner import run_graph_point
     sc = scenarios.load(REPO, name)
-    sc.overlay['bbh_sim']['ros__parameters']['duration_s'] = DURATION_S
+    sc.overlay['bbh_sim']['ros__parameters']['duration_s'] = duration_s
     start = sc.analysis_start_s if analysis_start_s is None else analysis_start_s
     out = {}
     for v in values:
@@ -43,6 +43,12 @@ def _run(name, values, domain, tmp_path_factory, analysis_start_s=None):
 def self_excited(tmp_path_factory):
     return _run('bbh2_self_excited', SELF_EXCITED_S, DOMAIN_SELF_EXCITED, tmp_path_factory,
                 SELF_EXCITED_START_S)
+
+
+@pytest.fixture(scope='module')
+def steady_hopping(tmp_path_factory):
+    """S = 0.02 for 12 s: the scenario's own analysis window (from 8 s) on a settled hop."""
+    return _run('bbh2_self_excited', (0.02,), DOMAIN_STEADY, tmp_path_factory, duration_s=12.0)
 
 
 @pytest.fixture(scope='module')
@@ -108,6 +114,27 @@ def test_self_excited_bags_validate_the_estimator_events(self_excited):
         ok = score.meets_targets()
         assert ok['spring_rms_below_0.3mm'], score.spring_rms_error_m
         assert ok['no_false_or_missed_events'], (score.missed_events, score.false_events)
+
+
+def test_estimator_meets_the_event_targets_on_steady_hopping(steady_hopping):
+    """Issue 4 validation targets from the bag of settled BBH2 hopping (S = 0.02, 8-12 s):
+    every touchdown and lift-off within 5 ms of the simulator's (debounced) contact flags,
+    no false or missed events, apex height from the flight time within 10 %, l_s RMS error
+    < 0.3 mm.  Measured in a 14 s run: touchdowns -0.5..+0.6 ms, lift-offs -1.1..+4.2 ms,
+    apex -4..+1 %.  (The forward-velocity target needs the planar rig:
+    src/bbh_core/test/test_estimation_planar.py.)
+    """
+    from bbh_tools.scenario_analysis import estimator_score
+    sc, runs = steady_hopping
+    score = estimator_score(runs[0.02]['bag'], sc.analysis_start_s)
+    print(f'touchdown errors [ms] {np.round(1e3 * score.touchdown_errors_s, 1)}, lift-off '
+          f'[ms] {np.round(1e3 * score.lift_off_errors_s, 1)}, apex errors '
+          f'{np.round(score.apex_relative_errors, 3)}')
+    assert len(score.touchdown_errors_s) >= 10 and len(score.apex_relative_errors) >= 10
+    ok = score.meets_targets()
+    for target in ('spring_rms_below_0.3mm', 'events_within_5ms', 'no_false_or_missed_events',
+                   'apex_within_10pct'):
+        assert ok[target], (target, score)
 
 
 def test_self_excited_hopping_rises_with_saturation(self_excited):
