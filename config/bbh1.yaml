@@ -53,6 +53,7 @@
       pressure_pa_per_v: 32.0e+5                  # §3.1.3.3: 32 bar/V
       pressure_max_v: 5.0                         # Table 3.8: 0-5 V output
       encoder_counts_per_rev: 8000                # §3.1.3.2: 1000 ppr, x4 decoding, 1:2 bevel gear
+      imu_rate_hz: 0.0                            # bench rig (§3.3): body clamped, IMU not read
     daq:                                          # Sensoray 526 in the MicroBox 2000 (Table 3.10)
       analog_in_channels: 8                       # Table 3.10
       analog_out_channels: 4                      # Table 3.10

@@ -132,6 +132,7 @@
       pressure_pa_per_v: 32.0e+5                  # §3.1.3.3: 32 bar/V
       pressure_max_v: 5.0                         # Table 3.8: 0-5 V output
       encoder_counts_per_rev: 8000                # §3.1.3.2: 1000 ppr, x4 decoding, 1:2 bevel gear
+      imu_rate_hz: 250.0                          # estimate (no rate in the thesis): §3.1.3.4 ASCII stream over RS232; at Table 3.9's 921600 baud a 10-value packet (quaternion, gyro, accel, ~100 bytes) takes 1.1 ms; 250 Hz = every 4th period. 100 Hz lags the 3 rad/s pitch-up after touchdown: first-landing velocity error -0.041 vs -0.024 m/s at 250 Hz (true pitch: -0.029)
       encoder_joints: [hip]                       # §3.1.1: hip encoder
     daq:                                          # Sensoray 526 in the MicroBox 2000 (Table 3.10)
       analog_in_channels: 8                       # Table 3.10

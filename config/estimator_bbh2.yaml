@@ -4,7 +4,6 @@
 bbh_estimator:
   ros__parameters:
     use_imu: false                                # vertical rig (Fig 4.3): pitch held at 0; true on the planar rig
-    imu_topic: /bbh/hw/imu                        # estimate: topic of the hw helper's sensor_msgs/Imu (check on merge)
     estimator:
       leg_kind: articulated                       # §4.1: BBH2 articulated leg, eqs 4-1..4-4
       leg_actuators: [left_leg, right_leg]        # §4.3.1: roll position = left - right
@@ -28,6 +27,7 @@ bbh_estimator:
       min_phase_s: 0.02                           # estimate: a tenth of the ~0.15 s stance at 3 Hz (§4.3.2) rejects impact chatter
       velocity_window_s: 0.02                     # estimate: first 20 ms of stance for the touchdown velocity fit
       velocity_cutoff_hz: 50.0                    # estimate: 15x the 3 Hz hopping frequency (§4.3.2), 3 ms lag
+      attitude_time_constant_s: 1.0               # estimate: the ±2° orientation (Table 3.9) corrects the integrated gyro over ~1 s, several hops; sample noise then moves the pitch by < 0.02° within the 20 ms velocity fit
 
 bbh_controller:
   ros__parameters:

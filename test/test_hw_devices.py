@@ -207,27 +207,83 @@ def test_yost_imu_link_failures_survived_and_counted_in_diagnostics(tmp_path):
     assert int(d['reconnects']) >= 1 and int(d['good_samples']) > 10
 
 
-def test_sim_imu_backend_republishes_with_table_3_9_covariance(tmp_path):
+def test_sim_imu_stream_decoded_lock_step_into_hw_state(tmp_path):
+    """imu_backend sim: the IMU bytes in each DaqSample become HwState.imu of the same period.
+
+    The test plays the DAQ: a 3-Space stream packet (pitch 0.2 rad) every 4th
+    period, one of them garbage (k = 8) and one split over two samples (k =
+    12, 13).  Each HwState must carry the newest good reading, stamped with
+    the period whose sample completed it; /bbh/hw/imu gets each one with the
+    Table 3.9 covariance.
+    """
     from sensor_msgs.msg import Imu
+    from bbh_core.estimation import pitch_from_quaternion
+    from bbh_core.imu import ImuStreamEmulator
+    from bbh_msgs.msg import DaqCommand, DaqSample, HwState
+    from bbh_tools import node_support as ns
+    from bbh_core.params import load_robot
+    robot = load_robot(BBH1)
     graph, _ = start_graph(tmp_path, DOMAIN_IMU + 4, '', roles=('hw',),
                            hw_params={'imu_backend': 'sim'})
     probe = Probe(DOMAIN_IMU + 4)
-    got = []
-    probe.node.create_subscription(Imu, '/bbh/hw/imu', got.append, 10)
-    pub = probe.node.create_publisher(Imu, '/bbh/sim/imu', 10)
+    probe.act_as_controller(['leg'], lambda k: [0.0])
+    qos = ns.lockstep_qos()
+    imu_msgs, states, answers = [], {}, set()
+    probe.node.create_subscription(Imu, '/bbh/hw/imu', imu_msgs.append, 10)
+    probe.node.create_subscription(HwState, ns.TOPIC_HW_STATE,
+                                   lambda m: states.setdefault(m.period_index, m), qos)
+    probe.node.create_subscription(DaqCommand, ns.TOPIC_DAQ_COMMAND,
+                                   lambda m: answers.add(m.period_index), qos)
+    pub = probe.node.create_publisher(DaqSample, ns.TOPIC_DAQ_SAMPLE, qos)
+    emu = ImuStreamEmulator(250.0, robot.control_period_s, seed=5)
+    pose, vel = np.array([0.0, 0.4, 0.2]), np.zeros(3)
+    split = b''
     try:
         with graph:
             wait_for_log(graph, 'hw', 'active')
             deadline = time.monotonic() + 60
-            while not got:
-                assert time.monotonic() < deadline, 'no /bbh/hw/imu'
-                msg = Imu()
-                msg.orientation.w = 1.0
-                msg.linear_acceleration.z = 9.8
+            while pub.get_subscription_count() < 1 or \
+                    probe.node.count_subscribers(ns.TOPIC_VALVE_COMMAND) < 1:
+                assert time.monotonic() < deadline
+                time.sleep(0.05)
+            time.sleep(1.0)
+            for k in range(20):
+                data = emu.serial_bytes(k, pose, vel)
+                if k == 8:
+                    data = b'1.0,2.0,nonsense\r\n'
+                if k == 12:
+                    data, split = data[:20], data[20:]
+                if k == 13:
+                    data = split
+                msg = DaqSample()
+                msg.header.stamp = ns.stamp_from_ns(k * 1_000_000)
+                msg.period_index = k
+                msg.analog_in_v = [0.0] * robot.daq.analog_in_channels
+                msg.encoder_counts = [0] * robot.daq.encoder_channels
+                msg.imu_serial = data
                 pub.publish(msg)
-                time.sleep(0.1)
+                deadline = time.monotonic() + 10
+                resend = time.monotonic() + 0.5
+                while k not in answers:
+                    assert time.monotonic() < deadline, f'no answer for period {k}'
+                    if k == 0 and time.monotonic() > resend:
+                        pub.publish(msg)
+                        resend = time.monotonic() + 0.5
+                    time.sleep(0.001)
+            time.sleep(0.3)
     finally:
         probe.close()
-    assert got[0].linear_acceleration.z == 9.8
-    assert got[0].orientation_covariance[0] == math.radians(1.0) ** 2
-    assert got[0].orientation_covariance[4] == math.radians(1.0) ** 2
+    sampled_at = {k: k - k % 4 for k in range(20)}
+    sampled_at.update({8: 4, 9: 4, 10: 4, 11: 4, 12: 4,           # garbage at 8; split 12..13:
+                       13: 13, 14: 13, 15: 13})                   # stamped when it completed
+    for k in range(20):
+        st = states[k]
+        assert st.has_imu, k
+        stamp_ms = st.imu.header.stamp.sec * 1000 + st.imu.header.stamp.nanosec // 1_000_000
+        assert stamp_ms == sampled_at[k], k
+        q = st.imu.orientation
+        assert pitch_from_quaternion(q.x, q.y, q.z, q.w) == pytest.approx(0.2, abs=0.07)
+    assert len(imu_msgs) == 4                                     # k = 0, 4, 13, 16
+    assert imu_msgs[0].orientation_covariance[0] == math.radians(1.0) ** 2
+    assert imu_msgs[0].orientation_covariance[4] == math.radians(1.0) ** 2
+    assert imu_msgs[0].linear_acceleration.z == pytest.approx(9.81 * math.cos(0.2), abs=0.3)

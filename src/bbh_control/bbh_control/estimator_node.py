@@ -3,8 +3,10 @@
 Thin wrapper around :class:`bbh_core.estimation.HopperEstimator`: actuator
 positions are read from ``HwState.joints`` by actuator name, heel encoder
 angles by the names in ``estimator.heel_joints``, piston pressures from
-``HwState.pressures`` (actuator order); the body pitch comes from the latest
-sensor_msgs/Imu on ``imu_topic`` when ``use_imu`` is true.
+``HwState.pressures`` (actuator order).  With ``use_imu`` the body pitch comes
+from the IMU reading bbh_hw carries in every HwState (``HwState.imu``, the same
+period's in lock-step) through :class:`bbh_core.estimation.PitchFilter`; a new
+reading is recognised by its stamp.
 """
 from __future__ import annotations
 
@@ -13,9 +15,8 @@ import sys
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from sensor_msgs.msg import Imu
 
-from bbh_core.estimation import HopperEstimator, estimator_specs, pitch_from_quaternion
+from bbh_core.estimation import HopperEstimator, PitchFilter, estimator_specs
 from bbh_core.params import ParamSpec, ParamsError, validate
 from bbh_msgs.msg import HopperState, HwState
 from bbh_tools import node_support as ns
@@ -23,9 +24,8 @@ from bbh_tools import node_support as ns
 from .conversions import estimate_to_msg
 
 NODE_SPECS = [
-    ParamSpec('use_imu', 'bool', 'take the body pitch from the IMU (false: pitch 0, e.g. the '
-              'vertical rig)', default=False),
-    ParamSpec('imu_topic', 'str', 'sensor_msgs/Imu topic of the body IMU', default=ns.TOPIC_IMU),
+    ParamSpec('use_imu', 'bool', 'take the body pitch from HwState.imu (false: pitch 0, e.g. '
+              'the vertical rig)', default=False),
 ]
 
 
@@ -43,7 +43,8 @@ class EstimatorNode(Node):
         self.names = list(self.robot.actuator_names)
         self.leg_names = [self.names[i] for i in self.estimator.leg_index]
         self.dt_s = self.robot.control_period_s
-        self.pitch_rad = 0.0
+        self.attitude = PitchFilter(est_values['estimator.attitude_time_constant_s'])
+        self._imu_stamp: tuple[int, int] | None = None
         self._joint_names: list[str] | None = None
         self._pos_idx: list[int] = []
         self._heel_idx: list[int] = []
@@ -51,15 +52,22 @@ class EstimatorNode(Node):
         qos = ns.lockstep_qos()
         self.state_pub = self.create_publisher(HopperState, ns.TOPIC_HOPPER_STATE, qos)
         self.state_sub = self.create_subscription(HwState, ns.TOPIC_HW_STATE, self._on_state, qos)
-        if self.values['use_imu']:
-            self.imu_sub = self.create_subscription(Imu, self.values['imu_topic'], self._on_imu,
-                                                    qos)
-        imu = self.values['imu_topic'] if self.values['use_imu'] else 'off'
+        imu = 'HwState.imu' if self.values['use_imu'] else 'off'
         self.get_logger().info(f'{self.estimator.leg_kind} legs {self.leg_names}, imu {imu}')
 
-    def _on_imu(self, msg: Imu) -> None:
-        q = msg.orientation
-        self.pitch_rad = pitch_from_quaternion(q.x, q.y, q.z, q.w)
+    def _pitch_rad(self, msg: HwState, t_s: float) -> float:
+        """Body pitch at t_s from the IMU reading in ``msg`` (0 without use_imu or a reading)."""
+        if not self.values['use_imu']:
+            return 0.0
+        if msg.has_imu:
+            st = msg.imu.header.stamp
+            stamp = (st.sec, st.nanosec)
+            if stamp != self._imu_stamp:
+                self._imu_stamp = stamp
+                q, w = msg.imu.orientation, msg.imu.angular_velocity
+                self.attitude.add_reading(st.sec + 1e-9 * st.nanosec, (q.x, q.y, q.z, q.w),
+                                          (w.x, w.y, w.z))
+        return self.attitude.pitch_at(t_s)
 
     def _index_joints(self, names: list[str]) -> None:
         """Map actuator and heel-encoder names to JointState indices (on a name change only)."""
@@ -78,10 +86,12 @@ class EstimatorNode(Node):
             if names != self._joint_names:
                 self._index_joints(names)
             pos = msg.joints.position
+            t_s = msg.period_index * self.dt_s
             est = self.estimator.update(
-                msg.period_index * self.dt_s, [pos[i] for i in self._pos_idx],
+                t_s, [pos[i] for i in self._pos_idx],
                 [p.fluid_pressure for p in msg.pressures],
-                [pos[i] for i in self._heel_idx] if self._heel_idx else None, self.pitch_rad)
+                [pos[i] for i in self._heel_idx] if self._heel_idx else None,
+                self._pitch_rad(msg, t_s))
         except ValueError as exc:
             # no estimate for this period: the controller does not answer and bbh_hw's
             # watchdog puts the valves to null

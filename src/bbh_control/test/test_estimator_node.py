@@ -48,7 +48,11 @@ class FakeHw(Node):
         qos = ns.lockstep_qos()
         self.states = []
         self.pub = self.create_publisher(HwState, ns.TOPIC_HW_STATE, qos)
-        self.imu_pub = self.create_publisher(Imu, ns.TOPIC_IMU, qos)
+        # body pitched nose-up by 0.1 rad (REP-103: rotation about +y by -0.1), still,
+        # sampled at period 0 and carried in every HwState as bbh_hw does
+        self.imu = Imu()
+        self.imu.header.stamp = ns.stamp_from_ns(0)
+        self.imu.orientation.y, self.imu.orientation.w = math.sin(-0.05), math.cos(-0.05)
         self.sub = self.create_subscription(HopperState, ns.TOPIC_HOPPER_STATE,
                                             self.states.append, qos)
 
@@ -62,6 +66,7 @@ class FakeHw(Node):
         for n in ('left_leg', 'right_leg', 'hip'):
             m.pressures.append(FluidPressure(fluid_pressure=60e5))
             m.pressures[-1].header.frame_id = n
+        m.has_imu, m.imu = True, self.imu
         self.pub.publish(m)
 
 
@@ -93,13 +98,7 @@ def test_estimator_node_answers_each_period_with_hop_events(tmp_path):
     ex.add_node(hw)
     try:
         _spin_until(ex, lambda: hw.pub.get_subscription_count() >= 1
-                    and node.state_pub.get_subscription_count() >= 1
-                    and hw.imu_pub.get_subscription_count() >= 1)
-        # body pitched nose-up by 0.1 rad (REP-103: rotation about +y by -0.1)
-        imu = Imu()
-        imu.orientation.y, imu.orientation.w = math.sin(-0.05), math.cos(-0.05)
-        hw.imu_pub.publish(imu)
-        _spin_until(ex, lambda: abs(node.pitch_rad - 0.1) < 1e-9)
+                    and node.state_pub.get_subscription_count() >= 1)
         # lossless bounce: 0.25 m/s at touchdown, stance a half-wave of 5 Hz
         kin = ArticulatedLegKinematics()
         w, v_td = 2 * math.pi * 5.0, 0.25
@@ -131,7 +130,7 @@ def test_estimator_node_answers_each_period_with_hop_events(tmp_path):
     assert list(states[0].leg_names) == ['left_leg', 'right_leg']
     ls = np.array([s.spring_displacement_m[0] for s in states])
     assert np.sqrt(np.mean((ls - ls_true) ** 2)) < 0.3e-3
-    assert states[-1].body_pitch_rad == pytest.approx(0.1, abs=1e-9)
+    assert all(s.body_pitch_rad == pytest.approx(0.1, abs=1e-9) for s in states)
     events = [e for s in states for e in s.events if e.leg == 0]
     td = [e.time_s for e in events if e.kind == 'touchdown']
     lo = [e.time_s for e in events if e.kind == 'lift_off']

@@ -9,7 +9,10 @@ graph ``./bbh demo`` runs (sim -> hw -> estimator -> controller -> hw -> sim):
 3. ``bbh_hw`` input: calibration to SI, sensor checks, encoder decoding
    (:meth:`~bbh_core.hwio.HwIo.on_sample`);
 4. ``bbh_estimator``: :meth:`~bbh_core.estimation.HopperEstimator.update`
-   (body pitch 0 unless ``use_imu``, then the plant's true pitch stands in for the IMU);
+   (body pitch 0 unless ``use_imu``: then the simulator's IMU stream
+   (:class:`~bbh_core.imu.ImuStreamEmulator`) is decoded as ``bbh_hw`` decodes
+   it (:class:`~bbh_core.imu.ImuStreamDecoder`) and filtered as the estimator
+   node filters it (:class:`~bbh_core.estimation.PitchFilter`));
 5. ``bbh_controller``: :class:`~bbh_core.control.registry.ControllerSwitcher` on
    the estimate (``input: hopper_state``);
 6. ``bbh_hw`` output: watchdog, soft limits, DAC volts (:meth:`~bbh_core.hwio.HwIo.answer`);
@@ -28,10 +31,11 @@ import numpy as np
 from .control.base import control_input_from_estimate
 from .control.registry import ControllerSwitcher
 from .daq import SensorEmulator
-from .estimation import HopperEstimator
+from .estimation import HopperEstimator, PitchFilter, estimator_specs
 from .experiments import SettleDamping
 from .hwio import HwIo, HwIoConfig
-from .params import RobotParams
+from .imu import ImuStreamDecoder, ImuStreamEmulator
+from .params import RobotParams, validate
 from .plant import make_plant
 
 #: Stages of one period, in order, as :meth:`HopperLoop.step` times them.
@@ -92,6 +96,12 @@ class HopperLoop:
         names = [initial] + [n for _, n in schedule]
         self.switcher = ControllerSwitcher(names, initial, controller_values, robot)
         self.use_imu = use_imu
+        if use_imu:
+            self.imu = ImuStreamEmulator(robot.sensors.imu_rate_hz, self.dt_s)
+            self.imu_decoder = ImuStreamDecoder()
+            est_v = validate({k: x for k, x in estimator_values.items()
+                              if k.startswith('estimator.')}, estimator_specs())
+            self.attitude = PitchFilter(est_v['estimator.attitude_time_constant_s'])
         # only the fields the loop reads (bbh_core.robots.RobotPlant.sensed_truth)
         self._truth = getattr(self.plant, 'sensed_truth', self.plant.snapshot)
         self.pending = sorted(schedule)
@@ -136,7 +146,14 @@ class HopperLoop:
         measured = self.hw.on_sample(k, analog, counts)
         if timed:
             c3 = clock()
-        pitch = float(truth.body_pose[2]) if self.use_imu else 0.0
+        pitch = 0.0
+        if self.use_imu:
+            reading = self.imu_decoder.feed(self.imu.serial_bytes(k, truth.body_pose,
+                                                                   truth.body_velocity))
+            if reading is not None:
+                self.attitude.add_reading(t_s, reading.orientation_xyzw,
+                                          reading.angular_velocity_rad_s)
+            pitch = self.attitude.pitch_at(t_s)
         est = self.estimator.update(t_s, measured.piston_position_m,
                                     measured.piston_pressure_pa,
                                     self.hw.joint_angles_rad if self.estimator.needs_heel_angles

@@ -15,6 +15,11 @@ ended by ``'\\r\\n'``.  Commands used here:
  230  read version string                                        text
 ====  =========================================================  ================
 
+Streaming mode (the simulator's lock-step IMU): with the slots 0, 38, 39
+set, the sensor sends one line per sample, ``x,y,z,w,wx,wy,wz,ax,ay,az\r\n``
+(:data:`STREAM_VALUES` values), unasked; :meth:`YostEmulator.stream_packet`
+writes it and :class:`ImuStreamDecoder` reads it back.
+
 :class:`YostDriver` (pyserial) polls 0, 38 and 39 and never raises: garbage
 bytes, partial lines, a silent device and unplug/replug are each counted in
 :attr:`YostDriver.errors` and the port is reopened.  :class:`YostEmulator`
@@ -47,6 +52,8 @@ CMD_VERSION = 230
 
 #: Table 3.9: orientation accuracy ±2° (dynamic).  Read as a 2-sigma bound, so sigma = 1°.
 ORIENTATION_ACCURACY_RAD = math.radians(2.0)
+#: values per streamed packet: tared quaternion (4), corrected gyro (3), corrected accel (3)
+STREAM_VALUES = 10
 
 
 class ProtocolError(ValueError):
@@ -135,6 +142,29 @@ class BodyState:
     orientation_xyzw: np.ndarray
     angular_velocity_rad_s: np.ndarray
     linear_acceleration_m_s2: np.ndarray
+
+
+def planar_body_state(pitch_rad: float, pitch_rate_rad_s: float, acceleration_x_m_s2: float,
+                      acceleration_y_m_s2: float) -> BodyState:
+    """IMU ground truth of a planar body (x forward, y up, pitch nose-up positive).
+
+    The planar frame maps to REP-103 as x -> x, y -> z; nose-up pitch is a
+    rotation of -pitch about +y, so the body rate is (0, -pitch_rate, 0).
+    """
+    h = -0.5 * pitch_rad
+    return BodyState(np.array([0.0, math.sin(h), 0.0, math.cos(h)]),
+                     np.array([0.0, -pitch_rate_rad_s, 0.0]),
+                     np.array([acceleration_x_m_s2, 0.0, acceleration_y_m_s2]))
+
+
+class SettableBodySource:
+    """A body source whose state the caller sets each sample (the simulator's plant truth)."""
+
+    def __init__(self):
+        self.state = BodyState(np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3), np.zeros(3))
+
+    def body_state(self) -> BodyState:
+        return self.state
 
 
 class BodySource(Protocol):
@@ -226,6 +256,12 @@ class YostEmulator:
             return b'bbh 3-Space emulator\r\n'
         return b''
 
+    def stream_packet(self) -> bytes:
+        """One streamed sample (slots 0, 38, 39): ``STREAM_VALUES`` values and CR LF."""
+        return b','.join((self.reply(CMD_TARED_QUATERNION)[:-2],
+                          self.reply(CMD_CORRECTED_GYRO)[:-2],
+                          self.reply(CMD_CORRECTED_ACCEL)))
+
     def feed(self, data: bytes) -> bytes:
         self._buf += data
         out = b''
@@ -242,6 +278,63 @@ class YostEmulator:
         if len(self._buf) > 4096:
             self._buf = b''
         return out
+
+
+class ImuStreamEmulator:
+    """The body IMU of the simulator: plant truth -> the bytes it streams each control period.
+
+    Every ``round(1 / (imu_rate_hz · dt))`` periods (``sensors.imu_rate_hz``,
+    §3.1.3.4) one streamed packet of a :class:`YostEmulator` (Table 3.9
+    noise, seeded, so a run is deterministic) measures the planar body at
+    the start of that period; other periods carry no bytes.  The
+    acceleration is the body velocity's difference over one IMU interval.
+    A period asked for again (the simulator's start-up handshake republishes
+    period 0) gets the same bytes, so a run's noise does not depend on how
+    often it was asked.  State (explicit): the previous sampled velocity, the
+    last period and its bytes.
+
+    :param imu_rate_hz: stream rate [Hz]; 0 = no IMU (always empty).
+    :param control_period_s: the lock-step period dt [s].
+    """
+
+    def __init__(self, imu_rate_hz: float, control_period_s: float, seed: int = 0):
+        if imu_rate_hz < 0.0 or not math.isfinite(imu_rate_hz):
+            raise ValueError(f'sensors.imu_rate_hz must be finite and >= 0, got {imu_rate_hz}')
+        self.every_periods = 0 if imu_rate_hz == 0.0 else \
+            max(1, int(round(1.0 / (imu_rate_hz * control_period_s))))
+        self.interval_s = self.every_periods * control_period_s
+        self._source = SettableBodySource()
+        self._device = YostEmulator(self._source, ImuNoise(), seed)
+        self._last_velocity: tuple[float, float] | None = None
+        self._last_k: int | None = None
+        self._last_bytes = b''
+
+    def reset(self) -> None:
+        self._last_velocity = None
+        self._last_k = None
+
+    def serial_bytes(self, k: int, body_pose, body_velocity) -> bytes:
+        """Bytes on the serial line in period k: a packet, or b'' between samples / no body.
+
+        ``body_pose`` (3,) [x_m, y_m, pitch_rad], ``body_velocity`` (3,) [m/s, m/s, rad/s],
+        or None on rigs without a free body (the body is then upright and at rest).
+        """
+        if self.every_periods == 0 or k % self.every_periods:
+            return b''
+        if k == self._last_k:
+            return self._last_bytes
+        if body_pose is None:
+            pitch = rate = vx = vy = 0.0
+        else:
+            pitch, (vx, vy, rate) = float(body_pose[2]), map(float, body_velocity)
+        ax = ay = 0.0
+        if self._last_velocity is not None:
+            ax = (vx - self._last_velocity[0]) / self.interval_s
+            ay = (vy - self._last_velocity[1]) / self.interval_s
+        self._last_velocity = (vx, vy)
+        self._source.state = planar_body_state(pitch, rate, ax, ay)
+        self._last_k, self._last_bytes = k, self._device.stream_packet()
+        return self._last_bytes
 
 
 # ---------------------------------------------------------------------- pseudo-terminal server
@@ -365,6 +458,47 @@ class ImuErrorCounts:
 
     def as_dict(self) -> dict[str, int]:
         return dict(self.__dict__)
+
+
+class ImuStreamDecoder:
+    """Reads the 3-Space streaming output (slots 0, 38, 39) from raw serial bytes.
+
+    Bytes may arrive in any pieces; a packet is complete at its LF.  Bad
+    packets (not ASCII numbers, wrong count, quaternion norm off 1) and
+    overlong partial lines are counted in :attr:`errors`, never raised.
+    """
+
+    MAX_LINE_BYTES = 512
+
+    def __init__(self):
+        self.errors = ImuErrorCounts()
+        self.last_error = ''
+        self._buf = b''
+
+    def feed(self, data: bytes) -> ImuReading | None:
+        """The newest good reading completed by ``data``, or None."""
+        self._buf += bytes(data)
+        latest = None
+        while b'\n' in self._buf:
+            line, self._buf = self._buf.split(b'\n', 1)
+            try:
+                v = parse_reply(line, STREAM_VALUES)
+            except ProtocolError as exc:
+                self.errors.garbage += 1
+                self.last_error = str(exc)
+                continue
+            norm = float(np.linalg.norm(v[:4]))
+            if not 0.9 < norm < 1.1:
+                self.errors.garbage += 1
+                self.last_error = f'quaternion norm {norm:.3f} is not 1'
+                continue
+            self.errors.good_samples += 1
+            latest = ImuReading(v[:4] / norm, v[4:7], v[7:10] * STANDARD_GRAVITY_M_S2)
+        if len(self._buf) > self.MAX_LINE_BYTES:
+            self.errors.partial_lines += 1
+            self.last_error = f'{len(self._buf)} bytes without a line end'
+            self._buf = b''
+        return latest
 
 
 class YostDriver:

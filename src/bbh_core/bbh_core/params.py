@@ -242,6 +242,8 @@ def robot_specs(values: Mapping[str, Any]) -> list[ParamSpec]:
         _f('sensors.pressure_max_v', 'pressure transducer full-scale output [V] (Table 3.8)', 0.0),
         ParamSpec('sensors.encoder_counts_per_rev', 'int',
                   'encoder counts per joint revolution (§3.1.3.2)', minimum=1),
+        _f('sensors.imu_rate_hz', 'body IMU stream rate on its serial line [Hz] (§3.1.3.4); '
+           '0 = no IMU', 0.0, exclusive=False, default=0.0),
         ParamSpec('daq.analog_in_channels', 'int', 'ADC channels (Table 3.10)', minimum=1),
         ParamSpec('daq.analog_out_channels', 'int', 'DAC channels (Table 3.10)', minimum=1),
         ParamSpec('daq.encoder_channels', 'int', 'encoder channels (Table 3.10)', minimum=0),
@@ -446,6 +448,7 @@ class SensorParams:
     pressure_pa_per_v: float
     pressure_max_v: float
     encoder_counts_per_rev: int
+    imu_rate_hz: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -675,7 +678,8 @@ class RobotParams:
             actuators=tuple(actuators),
             sensors=SensorParams(v['sensors.pot_volts_per_m'], v['sensors.pot_range_m'],
                                  v['sensors.pressure_pa_per_v'], v['sensors.pressure_max_v'],
-                                 v['sensors.encoder_counts_per_rev']),
+                                 v['sensors.encoder_counts_per_rev'],
+                                 v['sensors.imu_rate_hz']),
             daq=DaqParams(v['daq.analog_in_channels'], v['daq.analog_out_channels'],
                           v['daq.encoder_channels'], v['daq.converter_bits'],
                           v['daq.converter_range_v'], v['daq.encoder_bits'],

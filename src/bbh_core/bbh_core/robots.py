@@ -542,6 +542,7 @@ class SensedTruth(NamedTuple):
     spring_extension_m: Optional[np.ndarray]
     in_contact: np.ndarray
     body_pose: np.ndarray
+    body_velocity: np.ndarray
 
 
 _SNAPSHOT_CLASS = []
@@ -791,19 +792,22 @@ class RobotPlant:
 
         Same values as the snapshot's fields of the same names: what the
         sensors see (piston positions and pressures, heel joint angles), the
-        leg-spring extensions, which feet touch the ground and the body pose.
+        leg-spring extensions, which feet touch the ground, the body pose and velocity.
         """
         self._evaluate()
         o = self._act_out
         y = self.y
-        body_pose = y[self._base_idx] if self._all_base_free else \
-            np.where(self._base_free, y[self._base_idx], self.tree.q_lock[:3])
+        if self._all_base_free:
+            body_pose, body_velocity = y[self._base_idx], y[self._base_vel_idx]
+        else:
+            body_pose = np.where(self._base_free, y[self._base_idx], self.tree.q_lock[:3])
+            body_velocity = np.where(self._base_free, y[self._base_vel_idx], 0.0)
         return SensedTruth(
             o[:, O_Y].copy(), o[:, O_PC].copy(),
             y[self._encoder_q_idx] if self._encoder_idx else None,
             self._spring_out[:, 0].copy() if len(self._spring_out) else None,
             self._pinned_contact.copy() if self._pinned else self._foot_out[:, 1] < 0.0,
-            body_pose)
+            body_pose, body_velocity)
 
     def link_segments(self) -> list:
         """Each rigid body, cylinder and spring as a named world-frame segment [m].

@@ -64,8 +64,8 @@ NODE_SPECS = [
               'publisher every this many periods', default=50, minimum=1),
     ParamSpec('diagnostics_period_s', 'float', 'diagnostics interval in sim time [s]',
               default=1.0, minimum=0.0, exclusive_minimum=True),
-    ParamSpec('imu_backend', 'str', 'IMU: none; yost = 3-Space over a serial port; sim = '
-              'the simulator\'s /bbh/sim/imu topic', default='none',
+    ParamSpec('imu_backend', 'str', 'IMU: none; yost = 3-Space polled over a serial port; '
+              'sim = its stream in DaqSample.imu_serial (lock-step)', default='none',
               choices=('none', 'yost', 'sim')),
     ParamSpec('imu_port', 'str', 'IMU serial device (yost)', default='/dev/ttyS0'),
     ParamSpec('imu_baudrate', 'int', 'IMU baud rate (Table 3.9: 1200-921600)',
@@ -79,7 +79,6 @@ ENCODER_PARAMS = ('encoder_joint_names', 'encoder_channels', 'encoder_zero_pose_
 
 TOPIC_DIAGNOSTICS = '/diagnostics'
 TOPIC_IMU = '/bbh/hw/imu'
-TOPIC_SIM_IMU = '/bbh/sim/imu'
 TOPIC_ENCODERS = '/bbh/hw/joint_encoders'
 
 
@@ -99,6 +98,8 @@ class HwNode(LifecycleNode):
         self.imu_driver = None
         self.imu_thread = None
         self.imu_stop = threading.Event()
+        self.imu_decoder = None                  # imu_backend sim: the stream in each DaqSample
+        self.latest_imu: Imu | None = None       # newest reading, carried in every HwState
         self.active = False
         self.pending_k: int | None = None
         self.answer_age: int | None = None
@@ -128,9 +129,6 @@ class HwNode(LifecycleNode):
         self.estop_srv = self.create_service(Trigger, '~/estop', self._on_estop)
         self.reset_srv = self.create_service(Trigger, '~/reset', self._on_reset)
         self.zero_srv = self.create_service(Trigger, '~/zero_encoders', self._on_zero)
-        self.sim_imu_sub = None
-        if self.values['imu_backend'] == 'sim':
-            self.sim_imu_sub = self.create_subscription(Imu, TOPIC_SIM_IMU, self._on_sim_imu, 10)
         self.poll_timer = self.create_timer(0.005, self._poll, clock=self.steady)
         self.comedi_timer = None
         self.get_logger().info(f'backend {self.values["backend"]}, actuators {self.names}')
@@ -182,7 +180,9 @@ class HwNode(LifecycleNode):
                 return TransitionCallbackReturn.FAILURE
         from bbh_core.imu import ImuNoise
         self.imu_noise = ImuNoise()
-        self.sim_imu_count = 0
+        if v['imu_backend'] == 'sim':
+            from bbh_core.imu import ImuStreamDecoder
+            self.imu_decoder = ImuStreamDecoder()
         if v['imu_backend'] == 'yost':
             from bbh_core.imu import YostDriver
             self.imu_driver = YostDriver(v['imu_port'], v['imu_baudrate'], v['imu_timeout_s'])
@@ -273,6 +273,11 @@ class HwNode(LifecycleNode):
         self.pending_k, self.pending_stamp = k, msg.header.stamp
         self.pending_deadline = now + self.values['answer_timeout_s']
         measured = self.io.on_sample(k, msg.analog_in_v, msg.encoder_counts)
+        if self.imu_decoder is not None and len(msg.imu_serial):
+            reading = self.imu_decoder.feed(msg.imu_serial.tobytes())
+            if reading is not None:
+                self.latest_imu = self._imu_msg(reading, msg.header.stamp)
+                self.imu_pub.publish(self.latest_imu)
         if not self.active:
             self._answer()                       # inactive: valves at null, never stall
             return
@@ -364,6 +369,10 @@ class HwNode(LifecycleNode):
             fp.header.frame_id = name
             out.pressures.append(fp)
         out.fault = self.io.safety.fault or ''
+        imu = self.latest_imu
+        if imu is not None:
+            out.has_imu = True
+            out.imu = imu
         self.state_pub.publish(out)
         if self.encoder_values['encoder_joint_names']:
             js = JointState()
@@ -453,26 +462,12 @@ class HwNode(LifecycleNode):
     # ------------------------------------------------------------------ IMU
     def _imu_loop(self) -> None:
         period = 1.0 / self.values['imu_rate_hz']
-        cov_o, cov_w, cov_a = self.imu_noise.covariances()
         next_t = time.monotonic()
         while not self.imu_stop.is_set():
             reading = self.imu_driver.poll()
             if reading is not None:
-                msg = Imu()
-                msg.header.stamp = self.get_clock().now().to_msg()
-                msg.header.frame_id = 'imu'
-                x, y, z, w = reading.orientation_xyzw.tolist()
-                msg.orientation.x, msg.orientation.y = x, y
-                msg.orientation.z, msg.orientation.w = z, w
-                wx, wy, wz = reading.angular_velocity_rad_s.tolist()
-                msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z = wx, wy, wz
-                ax, ay, az = reading.linear_acceleration_m_s2.tolist()
-                msg.linear_acceleration.x = ax
-                msg.linear_acceleration.y = ay
-                msg.linear_acceleration.z = az
-                msg.orientation_covariance = cov_o
-                msg.angular_velocity_covariance = cov_w
-                msg.linear_acceleration_covariance = cov_a
+                msg = self._imu_msg(reading, self.get_clock().now().to_msg())
+                self.latest_imu = msg            # one reference swap: read by the DAQ path
                 self.imu_pub.publish(msg)
             next_t += period
             delay = next_t - time.monotonic()
@@ -481,17 +476,21 @@ class HwNode(LifecycleNode):
             else:
                 next_t = time.monotonic()
 
-    def _on_sim_imu(self, msg: Imu) -> None:
-        """Simulator IMU (already noisy at the Table 3.9 accuracy): republish with its covariance."""
-        if not self.active or self.io is None:
-            return
-        cov_o, cov_w, cov_a = self.imu_noise.covariances()
-        msg.orientation_covariance = cov_o
-        msg.angular_velocity_covariance = cov_w
-        msg.linear_acceleration_covariance = cov_a
-        msg.header.frame_id = msg.header.frame_id or 'imu'
-        self.sim_imu_count += 1
-        self.imu_pub.publish(msg)
+    def _imu_msg(self, reading, stamp) -> Imu:
+        """sensor_msgs/Imu of one reading, with the Table 3.9 covariances (ImuNoise)."""
+        msg = Imu()
+        msg.header.stamp = stamp
+        msg.header.frame_id = 'imu'
+        x, y, z, w = reading.orientation_xyzw.tolist()
+        msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w = x, y, z, w
+        wx, wy, wz = reading.angular_velocity_rad_s.tolist()
+        msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z = wx, wy, wz
+        ax, ay, az = reading.linear_acceleration_m_s2.tolist()
+        msg.linear_acceleration.x, msg.linear_acceleration.y = ax, ay
+        msg.linear_acceleration.z = az
+        msg.orientation_covariance, msg.angular_velocity_covariance, \
+            msg.linear_acceleration_covariance = self.imu_noise.covariances()
+        return msg
 
     # ------------------------------------------------------------------ diagnostics
     def _publish_diagnostics(self, stamp, k: int) -> None:
@@ -526,6 +525,17 @@ class HwNode(LifecycleNode):
         arr = DiagnosticArray()
         arr.header.stamp = stamp
         arr.status.append(status)
+        if self.imu_decoder is not None:
+            imu = DiagnosticStatus()
+            imu.name = 'bbh_hw: imu'
+            imu.hardware_id = 'sim: DaqSample.imu_serial'
+            errors = self.imu_decoder.errors.as_dict()
+            bad = errors['garbage'] + errors['partial_lines']
+            imu.level = DiagnosticStatus.WARN if bad else DiagnosticStatus.OK
+            imu.message = f'{errors["good_samples"]} samples' + \
+                (f'; last error: {self.imu_decoder.last_error}' if bad else '')
+            imu.values = [KeyValue(key=key, value=str(n)) for key, n in errors.items()]
+            arr.status.append(imu)
         if self.imu_driver is not None:
             imu = DiagnosticStatus()
             imu.name = 'bbh_hw: imu'

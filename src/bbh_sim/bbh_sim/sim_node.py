@@ -1,6 +1,7 @@
 """Plant simulator node: stands in for the DAQ and the sensors at the signal level.
 
-Per control period k it publishes the raw DAQ sample (volts, counts), then
+Per control period k it publishes the raw DAQ sample (volts, counts, and the
+bytes the body IMU streamed in that period, ``sensors.imu_rate_hz``), then
 ``/clock`` = k·dt and the ground truth, and waits for the DAQ command of
 period k before integrating the plant over [k·dt, (k+1)·dt) (lock-step).  A
 command that does not arrive within ``command_timeout_s`` of wall time is
@@ -57,6 +58,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 
 from bbh_core.daq import Calibration, SensorEmulator
 from bbh_core.experiments import SettleDamping
+from bbh_core.imu import ImuStreamEmulator
 from bbh_core.params import ParamSpec, ParamsError, validate
 from bbh_core.plant import PlantDivergedError, make_plant
 from bbh_msgs.msg import BodyTruth, DaqCommand, DaqSample, PlantState
@@ -142,6 +144,7 @@ class SimNode(Node):
             raise ParamsError('robot.rig', str(exc)) from None
         self.settle = SettleDamping(self.plant, values['settle_s'], dt)
         self.sensors = SensorEmulator(self.robot)
+        self.imu = ImuStreamEmulator(self.robot.sensors.imu_rate_hz, dt)
         self.calibration = Calibration(self.robot)
         self.dt_ns = int(round(dt * 1e9))
         self.n_periods = int(round(self.duration_s / dt))
@@ -308,6 +311,8 @@ class SimNode(Node):
         sample.analog_in_v = _doubles(self.sensors.analog_inputs_v(truth.piston_position_m,
                                                                    truth.piston_pressure_pa))
         sample.encoder_counts = array.array('I', self.sensors.encoder_counts(truth).tobytes())
+        sample.imu_serial = array.array('B', self.imu.serial_bytes(k, truth.body_pose,
+                                                                   truth.body_velocity))
         self.sample_pub.publish(sample)
         t1 = time.perf_counter()
         # Off the critical path: hw and the controller work on the sample meanwhile.
@@ -378,6 +383,7 @@ class SimNode(Node):
         """Plant to its initial state, held command to null, sim time back to period 0."""
         self.reset_requested = False
         self.plant.reset()
+        self.imu.reset()
         self.held_valve_volts[:] = 0.0
         self.pending.clear()
         self.resets += 1

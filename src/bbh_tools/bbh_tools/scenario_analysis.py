@@ -138,17 +138,13 @@ def plot_spring_displacement(runs: list[tuple[str, HoppingSeries]], path: pathli
     plt.close(fig)
 
 
-def estimator_score(bag: pathlib.Path, start_s: float):
-    """Score the recorded estimate against the simulator's ground truth from ``start_s`` [s].
+def _estimator_log(bag: pathlib.Path, body_com_m=(0.0, 0.0)):
+    """Per-period arrays of the estimate and the truth in a recording, and its HopEvents.
 
-    Reads the estimator's HopperState (l_s and its HopEvents) and the
-    simulator's BodyTruth (spring extension, contact flags, body height and
-    forward velocity) period by period, and scores them with
-    :func:`bbh_core.analysis.estimation.score_log` (issue 4 targets).
-
-    :raises ValueError: when the recording lacks either topic.
+    ``body_vx_m_s`` is the forward velocity of the body CoG (what the estimator
+    estimates, §5.3.2): BodyTruth's body frame origin velocity plus
+    ω × (origin -> CoG), with ``body_com_m`` (2,) [m] the CoG in the body frame.
     """
-    from bbh_core.analysis.estimation import score_log
     from .bag import read_recording
     data = read_recording(bag, topics=[TOPIC_HOPPER, TOPIC_BODY])
     est = _last_per_period(data[TOPIC_HOPPER])
@@ -156,12 +152,72 @@ def estimator_score(bag: pathlib.Path, start_s: float):
     ks = [k for k in sorted(est) if k in truth]
     if not ks:
         raise ValueError(f'{bag}: no periods with both {TOPIC_HOPPER} and {TOPIC_BODY}')
+    cx, cy = (float(c) for c in body_com_m)
+    vx = np.array([truth[k].body_twist.linear.x for k in ks])
+    w = np.array([truth[k].body_twist.angular.z for k in ks])
+    pitch = np.array([2.0 * math.atan2(truth[k].body_pose.orientation.z,
+                                       truth[k].body_pose.orientation.w) for k in ks])
     arr = {'time_s': np.array([_stamp_s(est[k]) for k in ks]),
            'spring_est_m': np.array([list(est[k].spring_displacement_m) for k in ks]),
            'spring_true_m': np.array([list(truth[k].spring_extension_m) for k in ks]),
            'in_contact': np.array([list(truth[k].in_contact) for k in ks], dtype=bool),
            'body_height_m': np.array([truth[k].body_pose.position.y for k in ks]),
-           'body_vx_m_s': np.array([truth[k].body_twist.linear.x for k in ks])}
-    events = [e for k in ks for e in est[k].events]
+           'body_vx_m_s': vx - w * (np.sin(pitch) * cx + np.cos(pitch) * cy),
+           'pitch_true_rad': pitch,
+           'pitch_est_rad': np.array([est[k].body_pitch_rad for k in ks])}
+    return arr, [e for k in ks for e in est[k].events]
+
+
+def estimator_score(bag: pathlib.Path, start_s: float, body_com_m=(0.0, 0.0)):
+    """Score the recorded estimate against the simulator's ground truth from ``start_s`` [s].
+
+    Reads the estimator's HopperState (l_s and its HopEvents) and the
+    simulator's BodyTruth (spring extension, contact flags, body height and
+    the CoG's forward velocity, see :func:`_estimator_log`) period by
+    period, and scores them with :func:`bbh_core.analysis.estimation.score_log`
+    (issue 4 targets).
+
+    :raises ValueError: when the recording lacks either topic.
+    """
+    from bbh_core.analysis.estimation import score_log
+    arr, events = _estimator_log(bag, body_com_m)
     return score_log(arr, events, start_s)
+
+
+def landing_metrics(bag: pathlib.Path, body_com_m) -> dict[str, Any]:
+    """Forward velocity at touchdown, estimated against true, of every scored stance in a bag.
+
+    Each lift-off HopEvent carries the estimate for the touchdown that began
+    its stance; the truth is the CoG velocity at the nearest true (debounced)
+    touchdown.  Keys: ``landings`` (list of ``touchdown_time_s``,
+    ``estimate_m_s``, ``truth_m_s``, ``error_m_s``), ``touchdown_errors_s``,
+    ``lift_off_errors_s``, ``false_events``, ``missed_events``,
+    ``pitch_rms_error_rad`` (the estimator's IMU pitch against truth).
+    """
+    from bbh_core.analysis.estimation import (CONTACT_CHATTER_S, MATCH_WINDOW_S,
+                                              debounce_contact, score_log)
+    arr, events = _estimator_log(bag, body_com_m)
+    t = arr['time_s']
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 1e-3
+    landings = []
+    for e in events:
+        if e.kind != 'lift_off' or not math.isfinite(e.touchdown_velocity_m_s):
+            continue
+        c = debounce_contact(arr['in_contact'][:, e.leg], max(1, int(round(CONTACT_CHATTER_S / dt))))
+        td = t[1:][np.diff(c.astype(int)) == 1]
+        near = td[np.abs(td - e.touchdown_time_s) <= MATCH_WINDOW_S]
+        if not len(near):
+            continue
+        truth = float(np.interp(near[0], t, arr['body_vx_m_s']))
+        landings.append({'leg': int(e.leg), 'touchdown_time_s': float(near[0]),
+                         'estimate_m_s': float(e.touchdown_velocity_m_s), 'truth_m_s': truth,
+                         'error_m_s': float(e.touchdown_velocity_m_s) - truth})
+    score = score_log(arr, events, 0.0)
+    return {'landings': landings,
+            'touchdown_errors_s': score.touchdown_errors_s.tolist(),
+            'lift_off_errors_s': score.lift_off_errors_s.tolist(),
+            'false_events': score.false_events, 'missed_events': score.missed_events,
+            'spring_rms_error_m': _finite(score.spring_rms_error_m),
+            'pitch_rms_error_rad': _finite(float(np.sqrt(np.mean(
+                (arr['pitch_est_rad'] - arr['pitch_true_rad']) ** 2))))}
 

@@ -100,6 +100,33 @@ def run_hopping_graph(sc: scenarios.Scenario, run_dir: pathlib.Path, domain: int
     return out
 
 
+def _body_com_m(sc: scenarios.Scenario, value: Any) -> tuple[float, float]:
+    """The body CoG in the body frame [m] of the robot the simulator of this run models."""
+    from bbh_core.params import RobotParams, is_robot_key
+    values = {k: v for k, v in sc.node_values('bbh_sim', value).items() if is_robot_key(k)}
+    cx, cy = RobotParams.from_values(values).mechanism.bodies[0].com_m
+    return float(cx), float(cy)
+
+
+def run_landing_graph(sc: scenarios.Scenario, run_dir: pathlib.Path, domain: int,
+                      storage: str) -> dict:
+    """Each sweep point through the graph; forward velocity at touchdown from its bag."""
+    from .scenario_analysis import landing_metrics
+    runs = []
+    for value in sc.points():
+        label = _label(sc, value)
+        _say(f'{sc.name} {label}: {sc.duration_s:g} s of sim time through the ROS graph '
+             f'(domain {domain})')
+        bag = run_graph_point(sc, value, run_dir / label, domain, storage)
+        runs.append({'value': value, 'label': label, 'bag': str(bag),
+                     **landing_metrics(bag, _body_com_m(sc, value))})
+    errors = [abs(x['error_m_s']) for r in runs for x in r['landings']]
+    return {'scenario': sc.name, 'description': sc.description, 'runner': 'graph',
+            'analysis': 'landing', 'run_dir': str(run_dir),
+            'sweep_parameter': sc.sweep_parameter, 'runs': runs,
+            'max_velocity_error_m_s': max(errors) if errors else None}
+
+
 # --------------------------------------------------------------------------- in-process runs
 
 def _in_process_point(args) -> dict:
@@ -176,8 +203,33 @@ def _plot_threshold(out: dict, path: pathlib.Path) -> None:
 
 # --------------------------------------------------------------------------- summary
 
+def landing_summary(out: dict) -> str:
+    """Readable summary of a landing scenario: forward velocity at each scored touchdown."""
+    lines = [f'{out["scenario"]}: {out["description"]}',
+             f'  {"run":<34} {"leg":>3} {"touchdown [s]":>13} {"estimate":>9} {"truth":>9} '
+             f'{"error [m/s]":>11}  events: false/missed, worst timing [ms]']
+    for r in out['runs']:
+        timing = [abs(x) for x in r['touchdown_errors_s'] + r['lift_off_errors_s']]
+        ev = f'{r["false_events"]}/{r["missed_events"]}, ' + \
+            (f'{1e3 * max(timing):.1f}' if timing else '-')
+        rows = r['landings'] or [None]
+        for i, x in enumerate(rows):
+            label = r['label'] if i == 0 else ''
+            if x is None:
+                lines.append(f'  {label:<34} {"":>3} {"no scored landing":>13}  {ev}')
+                continue
+            lines.append(f'  {label:<34} {x["leg"]:>3} {x["touchdown_time_s"]:>13.3f} '
+                         f'{x["estimate_m_s"]:>9.3f} {x["truth_m_s"]:>9.3f} '
+                         f'{x["error_m_s"]:>+11.3f}  {ev if i == 0 else ""}')
+    lines.append(f'  largest |error|: {_fmt(out["max_velocity_error_m_s"], 1, 3)} m/s '
+                 f'(issue 4 target 0.03 m/s)')
+    return '\n'.join(lines)
+
+
 def summary(out: dict) -> str:
     """Readable summary of a hopping scenario's metrics."""
+    if out.get('analysis') == 'landing':
+        return landing_summary(out)
     lines = [f'{out["scenario"]}: {out["description"]}']
     param = out.get('sweep_parameter') or '-'
     lines.append(f'  {"run":<22} {"hop f [Hz]":>10} {"l_s amp [mm]":>12} {"lift-off":>9} '
@@ -230,7 +282,9 @@ def main(argv: list[str] | None = None) -> int:
             _say(f'recording: {bag}')
             cli = [str(bag), '--plot', str(run_dir / 'bench.png')]
             return analyse_cli.main(cli + (['--json'] if args.json else []))
-        if sc.runner == 'in_process':
+        if sc.analysis == 'landing':
+            out = run_landing_graph(sc, run_dir, domain, args.storage)
+        elif sc.runner == 'in_process':
             out = run_in_process(sc, run_dir, max(1, args.workers))
         else:
             out = run_hopping_graph(sc, run_dir, domain, args.storage)

@@ -7,7 +7,7 @@ A scenario file is YAML with two sections::
       params: [config/bbh2.yaml, ...]      # ROS params files, in order (repo-relative)
       runner: graph                         # graph (separate processes) | in_process
       graph: estimator_chain                # node set, see GRAPHS
-      analysis: hopping                     # bench | hopping
+      analysis: hopping                     # bench | hopping | landing
       analysis_start_s: 3.0                 # sim time the metrics start at [s]
       sweep:                                # optional: one run per value
         parameter: bbh_controller.self_excited.saturation_limit
@@ -51,7 +51,7 @@ GRAPHS = {
                          '/bbh/sim/body_truth=1')),
 }
 RUNNERS = ('graph', 'in_process')
-ANALYSES = ('bench', 'hopping')
+ANALYSES = ('bench', 'hopping', 'landing')
 
 
 class ScenarioError(ValueError):

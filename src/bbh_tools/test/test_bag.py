@@ -32,7 +32,22 @@ def _daq(ts, k: int):
     return ts.types['bbh_msgs/msg/DaqSample'](
         header=H(stamp=T(sec=k // 1000, nanosec=(k % 1000) * 1_000_000), frame_id='daq'),
         period_index=k, analog_in_v=np.array([0.5 * k, -1.0, 2.5], dtype=np.float64),
-        encoder_counts=np.array([k % 2**24, 7], dtype=np.uint32))
+        encoder_counts=np.array([k % 2**24, 7], dtype=np.uint32),
+        imu_serial=np.frombuffer(b'0.0,0.0,0.0,1.0,0,0,0,0,0,1\r\n' if k % 4 == 0 else b'',
+                                 dtype=np.uint8))
+
+
+def _imu(ts, k: int):
+    """A sensor_msgs/Imu stamped at period k."""
+    T = ts.types['builtin_interfaces/msg/Time']
+    H = ts.types['std_msgs/msg/Header']
+    V = ts.types['geometry_msgs/msg/Vector3']
+    return ts.types['sensor_msgs/msg/Imu'](
+        header=H(stamp=T(sec=0, nanosec=k), frame_id='imu'),
+        orientation=ts.types['geometry_msgs/msg/Quaternion'](x=0.0, y=-0.05, z=0.0, w=1.0),
+        orientation_covariance=np.zeros(9), angular_velocity=V(x=0.0, y=0.1 * k, z=0.0),
+        angular_velocity_covariance=np.zeros(9), linear_acceleration=V(x=0.0, y=0.0, z=9.8),
+        linear_acceleration_covariance=np.zeros(9))
 
 
 def _hw(ts, k: int):
@@ -47,7 +62,7 @@ def _hw(ts, k: int):
         variance=0.0)
     return ts.types['bbh_msgs/msg/HwState'](
         header=H(stamp=T(sec=0, nanosec=k), frame_id='hw'), period_index=k, joints=joints,
-        pressures=[fp], fault='' if k % 2 else 'none')
+        pressures=[fp], fault='' if k % 2 else 'none', has_imu=k > 0, imu=_imu(ts, k - k % 4))
 
 
 def _string(ts, text: str):
@@ -81,7 +96,7 @@ def test_typestore_has_bbh_and_jazzy_types(ts):
     assert 'sensor_msgs/msg/JointState' in ts.fielddefs
     # Same RIHS01 as rosidl computes for the built package (from DaqSample.json).
     assert ts.hash_rihs01('bbh_msgs/msg/DaqSample') == \
-        'RIHS01_7a1ced53d5c9b21730d26050999acf3a45d97f2dae30873cc00bf2a46cce6b47'
+        'RIHS01_a831aac892e341caa91be2a1fbf17b157ad025f232e4510435eaf177d07d8756'
 
 
 @pytest.mark.parametrize('storage_id', STORAGES)
@@ -99,6 +114,9 @@ def test_round_trip(tmp_path, ts, storage_id):
     hw = data['/bbh/hw/state'][42][1]
     assert hw.pressures[0].fluid_pressure == 1e5 + 42
     assert list(hw.joints.name) == ['leg_left'] and hw.fault == 'none'
+    assert hw.has_imu and hw.imu.header.stamp.nanosec == 40
+    assert hw.imu.angular_velocity.y == pytest.approx(4.0)
+    assert bytes(daq[16][1].imu_serial).endswith(b',1\r\n') and len(daq[17][1].imu_serial) == 0
     assert [m.data for _, m in data['/chatter']] == [f'hello {k}' for k in range(0, 300, 10)]
 
     only = bag.read_recording(out, topics=['/chatter'])
@@ -228,7 +246,8 @@ _CHILD = textwrap.dedent('''
             time.sleep(lag)
         sec, nanosec = divmod(k * 1_000_000, 10**9)
         msg = DS(header=H(stamp=T(sec=sec, nanosec=nanosec), frame_id=''), period_index=k,
-                 analog_in_v=np.full(8, float(k)), encoder_counts=np.zeros(2, dtype=np.uint32))
+                 analog_in_v=np.full(8, float(k)), encoder_counts=np.zeros(2, dtype=np.uint32),
+                 imu_serial=np.zeros(0, dtype=np.uint8))
         raw = ts.serialize_cdr(msg, 'bbh_msgs/msg/DaqSample')
         for t in topics:
             w.write(t, k * 1_000_000, raw)

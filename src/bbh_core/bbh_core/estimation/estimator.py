@@ -113,6 +113,9 @@ def estimator_specs(prefix: str = 'estimator') -> list[ParamSpec]:
           default=0.02, minimum=0.0, exclusive_minimum=True),
         f('velocity_cutoff_hz', 'low-pass cut-off of the differentiated signals [Hz]',
           default=50.0, minimum=0.0, exclusive_minimum=True),
+        f('attitude_time_constant_s', 'IMU pitch filter: time constant with which the '
+          'orientation corrects the integrated gyro [s] (PitchFilter)', default=1.0,
+          minimum=0.0, exclusive_minimum=True),
     ]
 
 

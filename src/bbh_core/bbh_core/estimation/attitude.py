@@ -1,0 +1,70 @@
+"""Body pitch from the IMU's streamed orientation and gyro: a complementary filter.
+
+The 3-Space orientation is accurate to ±2° (Table 3.9) but noisy sample to
+sample; the gyro is smooth but drifts.  The forward-velocity fit over the
+first 20 ms of stance rotates the foot kinematics by the pitch, so sample
+noise of the orientation would enter it directly (1° at 0.45 m is 8 mm).
+The filter integrates the gyro's pitch rate (trapezoidal rule: the body
+turns at up to 3 rad/s with 300 rad/s² just after touchdown, where the
+explicit rule lags by 1.6 mrad in 20 ms) and pulls the result toward the
+orientation's pitch with time constant ``tau``:
+
+    θ⁻ = θ_{k-1} + (ω_{k-1} + ω_k)·Δt/2,   θ_k = θ⁻ + (θ_q,k − θ⁻)·Δt / (tau + Δt)
+
+and between packets extrapolates with the latest rate.  Planar robots:
+nose-up pitch is a rotation about −y (REP-103), so the pitch rate is −ω_y.
+State (explicit): the latest reading's time, pitch and rate.
+"""
+from __future__ import annotations
+
+import math
+
+from .estimator import pitch_from_quaternion
+
+
+class PitchFilter:
+    """Complementary filter of one body IMU (see module docstring).
+
+    :param time_constant_s: tau [s], > 0: how slowly the orientation corrects the gyro.
+    """
+
+    def __init__(self, time_constant_s: float):
+        if not time_constant_s > 0.0 or not math.isfinite(time_constant_s):
+            raise ValueError(f'attitude time constant must be > 0 s, got {time_constant_s!r}')
+        self.time_constant_s = float(time_constant_s)
+        self.reset()
+
+    def reset(self) -> None:
+        self.reading_time_s: float | None = None
+        self.pitch_rad = 0.0
+        self.pitch_rate_rad_s = 0.0
+        self.readings = 0
+
+    def add_reading(self, t_s: float, orientation_xyzw, angular_velocity_rad_s) -> None:
+        """One IMU sample taken at ``t_s`` [s]: quaternion (x, y, z, w), body rates (3,) [rad/s].
+
+        :raises ValueError: a non-finite value, or a sample older than the previous one.
+        """
+        x, y, z, w = (float(c) for c in orientation_xyzw)
+        rate = -float(angular_velocity_rad_s[1])
+        measured = pitch_from_quaternion(x, y, z, w)
+        if not (math.isfinite(measured) and math.isfinite(rate) and math.isfinite(t_s)):
+            raise ValueError(f'IMU sample at {t_s} s is not finite: q {(x, y, z, w)}, '
+                             f'pitch rate {rate}')
+        if self.reading_time_s is None:
+            self.pitch_rad = measured
+        else:
+            dt = t_s - self.reading_time_s
+            if dt < 0.0:
+                raise ValueError(f'IMU sample at {t_s} s is older than the last ({self.reading_time_s} s)')
+            predicted = self.pitch_rad + 0.5 * (self.pitch_rate_rad_s + rate) * dt
+            self.pitch_rad = predicted + (measured - predicted) * dt / (self.time_constant_s + dt)
+        self.pitch_rate_rad_s = rate
+        self.reading_time_s = float(t_s)
+        self.readings += 1
+
+    def pitch_at(self, t_s: float) -> float:
+        """Pitch estimate at ``t_s`` [rad]: 0 before the first sample, then extrapolated."""
+        if self.reading_time_s is None:
+            return 0.0
+        return self.pitch_rad + self.pitch_rate_rad_s * (t_s - self.reading_time_s)
