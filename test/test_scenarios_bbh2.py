@@ -194,16 +194,18 @@ def test_sine_excitation_lifts_off_at_3_hz_and_not_at_1_hz(sine):
     """§4.3.2: 2 mm at the 3 Hz resonance lifts the feet off every cycle (Fig 4.15); at 1 Hz
     they stay down (Fig 4.13).
 
-    Measured through the graph (6 s runs, metrics from 3 s): 3 Hz lifts off in 7 of 8 l_s
-    cycles, feet in the air 28% of the time, l_s at 3.08 Hz; 1 Hz never lifts off.  The 1 Hz
-    margin is small: the 1 Hz sine also drives the 3 Hz bounce mode, and the in-process loop
-    (no estimator in the path) touches l_s = 0 in 3 of 8 cycles.
+    Measured through the graph (6 s runs): 3 Hz lifts off in every l_s cycle from the
+    scenario's analysis start (4 s, 2 s after the sine starts; the second cycle of the
+    build-up at 3.7 s stays 0.3 mm loaded), l_s at 2.9-3.0 Hz; 1 Hz never lifts off, judged
+    from 3 s.  The 1 Hz margin is small: the 1 Hz sine also drives the 3 Hz bounce mode, and
+    the in-process loop (no estimator in the path) touches l_s = 0 in 3 of 8 cycles.
     """
+    from bbh_tools.scenario_analysis import hopping_metrics
     _, runs = sine
-    m1, m3 = runs[1.0]['metrics'], runs[3.0]['metrics']
+    m1, m3 = hopping_metrics(runs[1.0]['series'], 3.0), runs[3.0]['metrics']
     print('1 Hz', m1['lift_off_fraction'], m1['flight_fraction_truth'], m1['hop_frequency_hz'],
           '3 Hz', m3['lift_off_fraction'], m3['flight_fraction_truth'], m3['hop_frequency_hz'])
-    assert m3['lift_off_fraction'] >= 0.8
+    assert m3['lift_off_fraction'] == 1.0 and m3['truth']['lift_off_fraction'] == 1.0
     assert math.isclose(m3['hop_frequency_hz'], 3.0, rel_tol=0.1)
     assert m3['flight_fraction_truth'] > 0.15
     assert m1['lift_off_fraction'] == 0.0 and m1['flight_fraction_truth'] == 0.0

@@ -7,7 +7,7 @@ scenario:
   runner: graph
   graph: estimator_chain
   analysis: hopping
-  analysis_start_s: 3.0                       # 1 s after the sine starts
+  analysis_start_s: 4.0                       # 2 s after the sine starts: at 3 Hz the second cycle of the build-up (3.7 s) stays 0.3 mm loaded, every cycle from 4 s lifts off
   sweep:
     parameter: bbh_controller.sine_excitation.frequency_hz
     values: [1.0, 2.0, 3.0]                # §4.3.2: 1, 2 and 3 Hz
