@@ -278,10 +278,11 @@ def test_sim_imu_stream_decoded_lock_step_into_hw_state(tmp_path):
                        13: 13, 14: 13, 15: 13})                   # stamped when it completed
     for k in range(20):
         st = states[k]
-        assert st.has_imu, k
-        stamp_ms = st.imu.header.stamp.sec * 1000 + st.imu.header.stamp.nanosec // 1_000_000
+        assert len(st.imu) == 1, k
+        imu = st.imu[0]
+        stamp_ms = imu.header.stamp.sec * 1000 + imu.header.stamp.nanosec // 1_000_000
         assert stamp_ms == sampled_at[k], k
-        q = st.imu.orientation
+        q = imu.orientation
         assert pitch_from_quaternion(q.x, q.y, q.z, q.w) == pytest.approx(0.2, abs=0.07)
     assert len(imu_msgs) == 4                                     # k = 0, 4, 13, 16
     assert imu_msgs[0].orientation_covariance[0] == math.radians(1.0) ** 2

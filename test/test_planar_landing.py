@@ -64,8 +64,8 @@ def test_imu_reaches_the_estimator_in_lock_step(landing):
     assert sorted(states) == list(range(n))
     every = 4                                                   # 250 Hz at 1 kHz
     for k, st in states.items():
-        assert st.has_imu
-        s = st.imu.header.stamp
+        assert len(st.imu) == 1
+        s = st.imu[0].header.stamp
         assert s.sec * 1000 + s.nanosec // 1_000_000 == k - k % every, k
     est = {int(m.period_index) for _, m in data['/bbh/estimation/hopper_state']}
     assert est == set(range(n))

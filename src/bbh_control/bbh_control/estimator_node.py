@@ -59,12 +59,13 @@ class EstimatorNode(Node):
         """Body pitch at t_s from the IMU reading in ``msg`` (0 without use_imu or a reading)."""
         if not self.values['use_imu']:
             return 0.0
-        if msg.has_imu:
-            st = msg.imu.header.stamp
+        if msg.imu:
+            imu = msg.imu[0]
+            st = imu.header.stamp
             stamp = (st.sec, st.nanosec)
             if stamp != self._imu_stamp:
                 self._imu_stamp = stamp
-                q, w = msg.imu.orientation, msg.imu.angular_velocity
+                q, w = imu.orientation, imu.angular_velocity
                 self.attitude.add_reading(st.sec + 1e-9 * st.nanosec, (q.x, q.y, q.z, q.w),
                                           (w.x, w.y, w.z))
         return self.attitude.pitch_at(t_s)

@@ -66,7 +66,7 @@ class FakeHw(Node):
         for n in ('left_leg', 'right_leg', 'hip'):
             m.pressures.append(FluidPressure(fluid_pressure=60e5))
             m.pressures[-1].header.frame_id = n
-        m.has_imu, m.imu = True, self.imu
+        m.imu = [self.imu]
         self.pub.publish(m)
 
 

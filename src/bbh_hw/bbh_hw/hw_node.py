@@ -371,8 +371,7 @@ class HwNode(LifecycleNode):
         out.fault = self.io.safety.fault or ''
         imu = self.latest_imu
         if imu is not None:
-            out.has_imu = True
-            out.imu = imu
+            out.imu = [imu]
         self.state_pub.publish(out)
         if self.encoder_values['encoder_joint_names']:
             js = JointState()

@@ -62,7 +62,7 @@ def _hw(ts, k: int):
         variance=0.0)
     return ts.types['bbh_msgs/msg/HwState'](
         header=H(stamp=T(sec=0, nanosec=k), frame_id='hw'), period_index=k, joints=joints,
-        pressures=[fp], fault='' if k % 2 else 'none', has_imu=k > 0, imu=_imu(ts, k - k % 4))
+        pressures=[fp], fault='' if k % 2 else 'none', imu=[_imu(ts, k - k % 4)] if k else [])
 
 
 def _string(ts, text: str):
@@ -114,8 +114,9 @@ def test_round_trip(tmp_path, ts, storage_id):
     hw = data['/bbh/hw/state'][42][1]
     assert hw.pressures[0].fluid_pressure == 1e5 + 42
     assert list(hw.joints.name) == ['leg_left'] and hw.fault == 'none'
-    assert hw.has_imu and hw.imu.header.stamp.nanosec == 40
-    assert hw.imu.angular_velocity.y == pytest.approx(4.0)
+    assert len(hw.imu) == 1 and hw.imu[0].header.stamp.nanosec == 40
+    assert hw.imu[0].angular_velocity.y == pytest.approx(4.0)
+    assert len(data['/bbh/hw/state'][0][1].imu) == 0
     assert bytes(daq[16][1].imu_serial).endswith(b',1\r\n') and len(daq[17][1].imu_serial) == 0
     assert [m.data for _, m in data['/chatter']] == [f'hello {k}' for k in range(0, 300, 10)]
 
