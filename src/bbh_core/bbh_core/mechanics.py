@@ -145,9 +145,12 @@ def point_kinematics(b, rx_local, ry_local, phi, org, omega, vorg, aorg, jo, jw,
 
 @njit_inline
 def mass_matrix_and_bias(mass, com, inertia, gravity_m_s2, phi, org, omega, vorg, aorg, jo, jw,
-                         m_out, h_out, pos, vel, acc, jac) -> None:
+                         columns, m_out, h_out, pos, vel, acc, jac) -> None:
     """Joint-space mass matrix (n, n) and bias force h (n,) so that M q̈ + h = Q.
 
+    ``columns`` (n_b, n + 1) is :func:`ancestor_columns`: body i's Jacobian
+    columns can only be non-zero there, so the sums skip the others (whose
+    terms are exact zeros: the result is the dense sum's, bit for bit).
     ``pos``, ``vel``, ``acc`` (2,) and ``jac`` (2, n) are scratch buffers.
     """
     n = m_out.shape[0]
@@ -163,16 +166,42 @@ def mass_matrix_and_bias(mass, com, inertia, gravity_m_s2, phi, org, omega, vorg
                          pos, vel, acc, jac)
         fx = m * acc[0]
         fy = m * (acc[1] + gravity_m_s2)
-        for r in range(n):
+        n_cols = columns[i, 0]
+        for ir in range(1, n_cols + 1):
+            r = columns[i, ir]
             jr0, jr1, jwr = jac[0, r], jac[1, r], jw[i, r]
             h_out[r] += jr0 * fx + jr1 * fy
             if jr0 == 0.0 and jr1 == 0.0 and jwr == 0.0:
                 continue
-            for c in range(r, n):
+            for ic in range(ir, n_cols + 1):
+                c = columns[i, ic]
                 m_out[r, c] += m * (jr0 * jac[0, c] + jr1 * jac[1, c]) + inertia[i] * jwr * jw[i, c]
     for r in range(n):
         for c in range(r):
             m_out[r, c] = m_out[c, r]
+
+
+def ancestor_columns(parent, dof, n) -> np.ndarray:
+    """Free coordinates that move each body: (n_b, n + 1) int64, row i = [count, columns...].
+
+    The columns of body i are the free coordinates of the joints from the
+    world down to i, in increasing order (bodies are in topological order and
+    coordinates are numbered in tree order); every other column of its
+    origin and angle Jacobians is exactly zero.
+    """
+    nb = len(parent)
+    out = np.zeros((nb, n + 1), dtype=np.int64)
+    for i in range(nb):
+        chain = []
+        b = i
+        while b >= 0:
+            if dof[b] >= 0:
+                chain.append(int(dof[b]))
+            b = parent[b]
+        chain.sort()
+        out[i, 0] = len(chain)
+        out[i, 1:1 + len(chain)] = chain
+    return out
 
 
 @njit_inline
@@ -243,6 +272,7 @@ class Tree:
         self.aorg = np.zeros((nb, 2))
         self.jo = np.zeros((nb, 2, n))
         self.jw = np.zeros((nb, n))
+        self.columns = ancestor_columns(self.parent, self.dof, n)
 
     def index(self, name: str) -> int:
         return self.names.index(name)
@@ -266,7 +296,8 @@ class Tree:
         n = self.n_dof
         m, h = np.zeros((n, n)), np.zeros(n)
         mass_matrix_and_bias(self.mass, self.com, self.inertia, gravity_m_s2, self.phi,
-                             self.org, self.omega, self.vorg, self.aorg, self.jo, self.jw, m, h,
+                             self.org, self.omega, self.vorg, self.aorg, self.jo, self.jw,
+                             self.columns, m, h,
                              np.zeros(2), np.zeros(2), np.zeros(2), np.zeros((2, n)))
         return m, h
 

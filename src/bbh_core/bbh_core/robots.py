@@ -174,18 +174,99 @@ def _two_point(b1, x1, y1, b2, x2, y2, phi, org, omega, vorg, aorg, jo, jw, p1, 
     return length, rate
 
 
-@njit
-def _derivatives(ystate, dy, n, parent, jtype, origin, angle0, axis, dof, q_lock, mass, com,
-                 inertia, act, springs, feet, ground, spool_drive, anchors, flags,
-                 phi, org, omega, vorg, aorg, jo, jw, mm, hh, qdd, chol,
-                 p1, v1, a1, j1, p2, v2, a2, j2, u, aout, cf) -> bool:
-    """dy/dt of the whole robot; False if the mass matrix is not positive definite."""
+def work_size(n_bodies: int, n: int, n_state: int, n_actuators: int) -> int:
+    """Length of the float64 scratch buffer ``work`` of :func:`integrate_period` and
+    :func:`evaluate_outputs` for a tree of ``n_bodies`` bodies, ``n`` free coordinates,
+    ``n_state`` state entries and ``n_actuators`` actuators (layout: :func:`_scratch`,
+    then :func:`_rk_scratch`)."""
+    nb = n_bodies
+    kinematics = nb * 3 + nb * 2 + nb + nb * 2 + nb * 2 + nb * 2 * n + nb * n
+    dynamics = n * n + n + n + n * n
+    points = 8 * 2 + 2 * 2 * n + N_ACT_OUT
+    return kinematics + dynamics + points + 4 * n_state + n_state + n_actuators
+
+
+@njit_inline
+def _scratch(work, nb, n) -> tuple:
+    """Scratch arrays of one derivative evaluation, as views into ``work`` (no allocation).
+
+    Returns (phi (nb, 3), org (nb, 2), omega (nb,), vorg (nb, 2), aorg (nb, 2),
+    jo (nb, 2, n), jw (nb, n), mm (n, n), hh (n,), qdd (n,), chol (n, n),
+    p1, v1, a1, p2, v2, a2, u, cf (2,), j1, j2 (2, n), aout (N_ACT_OUT,)).
+    """
+    o = 0
+    phi = work[o:o + nb * 3].reshape((nb, 3))
+    o += nb * 3
+    org = work[o:o + nb * 2].reshape((nb, 2))
+    o += nb * 2
+    omega = work[o:o + nb]
+    o += nb
+    vorg = work[o:o + nb * 2].reshape((nb, 2))
+    o += nb * 2
+    aorg = work[o:o + nb * 2].reshape((nb, 2))
+    o += nb * 2
+    jo = work[o:o + nb * 2 * n].reshape((nb, 2, n))
+    o += nb * 2 * n
+    jw = work[o:o + nb * n].reshape((nb, n))
+    o += nb * n
+    mm = work[o:o + n * n].reshape((n, n))
+    o += n * n
+    hh = work[o:o + n]
+    o += n
+    qdd = work[o:o + n]
+    o += n
+    chol = work[o:o + n * n].reshape((n, n))
+    o += n * n
+    p1 = work[o:o + 2]
+    v1 = work[o + 2:o + 4]
+    a1 = work[o + 4:o + 6]
+    p2 = work[o + 6:o + 8]
+    v2 = work[o + 8:o + 10]
+    a2 = work[o + 10:o + 12]
+    u = work[o + 12:o + 14]
+    cf = work[o + 14:o + 16]
+    o += 16
+    j1 = work[o:o + 2 * n].reshape((2, n))
+    o += 2 * n
+    j2 = work[o:o + 2 * n].reshape((2, n))
+    o += 2 * n
+    aout = work[o:o + N_ACT_OUT]
+    return (phi, org, omega, vorg, aorg, jo, jw, mm, hh, qdd, chol, p1, v1, a1, p2, v2, a2, u,
+            cf, j1, j2, aout)
+
+
+@njit_inline
+def _rk_scratch(work, nb, n, ny, na) -> tuple:
+    """RK4 stage derivatives kk (4, ny), stage state tmp (ny,) and spool drive (na,):
+    the views of ``work`` after those of :func:`_scratch`."""
+    o = (nb * 3 + nb * 2 + nb + nb * 2 + nb * 2 + nb * 2 * n + nb * n + n * n + n + n + n * n
+         + 16 + 2 * 2 * n + N_ACT_OUT)
+    kk = work[o:o + 4 * ny].reshape((4, ny))
+    o += 4 * ny
+    tmp = work[o:o + ny]
+    o += ny
+    spool_drive = work[o:o + na]
+    return kk, tmp, spool_drive
+
+
+@njit_inline
+def _derivatives(ystate, dy, n, parent, jtype, origin, angle0, axis, dof, q_lock, columns, mass,
+                 com, inertia, act, springs, feet, ground, spool_drive, anchors, flags, scratch,
+                 kinematics_ready) -> bool:
+    """dy/dt of the whole robot; False if the mass matrix is not positive definite.
+
+    ``scratch``: the views of :func:`_scratch`.  ``kinematics_ready``: the tree
+    kinematics in ``scratch`` are already those of ``ystate`` (skips recomputing them).
+    """
+    (phi, org, omega, vorg, aorg, jo, jw, mm, hh, qdd, chol, p1, v1, a1, p2, v2, a2, u, cf, j1,
+     j2, aout) = scratch
     q = ystate[0:n]
     qd = ystate[n:2 * n]
-    tree_kinematics(parent, jtype, origin, angle0, axis, dof, q_lock, q, qd, phi, org, omega,
-                    vorg, aorg, jo, jw)
+    if not kinematics_ready:
+        tree_kinematics(parent, jtype, origin, angle0, axis, dof, q_lock, q, qd, phi, org, omega,
+                        vorg, aorg, jo, jw)
     mass_matrix_and_bias(mass, com, inertia, ground[G_GRAV], phi, org, omega, vorg, aorg, jo,
-                         jw, mm, hh, p1, v1, a1, j1)
+                         jw, columns, mm, hh, p1, v1, a1, j1)
     # generalised force Q - h accumulates in hh (negated bias first)
     for r in range(n):
         hh[r] = -hh[r]
@@ -227,12 +308,18 @@ def _derivatives(ystate, dy, n, parent, jtype, origin, angle0, axis, dof, q_lock
     return True
 
 
-@njit
+@njit_inline
 def _update_contacts(ystate, n, parent, jtype, origin, angle0, axis, dof, q_lock, feet, ground,
-                     anchors, flags, phi, org, omega, vorg, aorg, jo, jw, p1, v1, a1, j1) -> None:
-    """Touch-down / lift-off bookkeeping and toe slip (Coulomb limit), once per sub-step."""
+                     anchors, flags, scratch) -> bool:
+    """Touch-down / lift-off bookkeeping and toe slip (Coulomb limit), once per sub-step.
+
+    Returns True if it left the tree kinematics of ``ystate`` in ``scratch``
+    (:func:`_scratch`), False if it did not compute them (pinned feet).
+    """
     if ground[G_PINNED] > 0.5:
-        return
+        return False
+    phi, org, omega, vorg, aorg, jo, jw = scratch[0:7]
+    p1, v1, a1, j1 = scratch[11], scratch[12], scratch[13], scratch[19]
     tree_kinematics(parent, jtype, origin, angle0, axis, dof, q_lock, ystate[0:n],
                     ystate[n:2 * n], phi, org, omega, vorg, aorg, jo, jw)
     for k in range(feet.shape[0]):
@@ -253,45 +340,46 @@ def _update_contacts(ystate, n, parent, jtype, origin, angle0, axis, dof, q_lock
         if abs(ft) > lim:                    # slip: drag the anchor to the friction limit
             target = lim if ft > 0.0 else -lim
             anchors[k, 0] = p1[0] + (target + ground[G_BZ] * v1[0]) / ground[G_KZ]
+    return True
 
 
 @njit
 def integrate_period(ystate, backlash_a, drive_volts, n_substeps, dt_s, n, parent, jtype, origin,
-                     angle0, axis, dof, q_lock, mass, com, inertia, act, springs, feet, ground,
-                     anchors, flags) -> bool:
-    """Advance the robot by one control period in place (RK4); False on divergence."""
+                     angle0, axis, dof, q_lock, columns, mass, com, inertia, act, springs, feet,
+                     ground, anchors, flags, work, saved, act_out, spring_out, foot_out,
+                     energy) -> bool:
+    """Advance the robot by one control period in place (RK4); False on divergence.
+
+    ``work``: float64 scratch of :func:`work_size` entries (contents ignored).
+    ``saved`` (:func:`saved_size`,): receives the state before the step,
+    [ystate, backlash_a, anchors (row-major), flags].  On success the ground-truth
+    outputs of the new state are written to ``act_out``, ``spring_out``,
+    ``foot_out`` and ``energy`` (as :func:`evaluate_outputs`).
+    """
     na = act.shape[0]
     ny = ystate.shape[0]
     nb = parent.shape[0]
-    spool_drive = np.empty(na)
+    nf = flags.shape[0]
+    for i in range(ny):
+        saved[i] = ystate[i]
+    for a in range(na):
+        saved[ny + a] = backlash_a[a]
+    for k in range(nf):
+        saved[ny + na + 2 * k] = anchors[k, 0]
+        saved[ny + na + 2 * k + 1] = anchors[k, 1]
+        saved[ny + na + 2 * nf + k] = flags[k]
+    scratch = _scratch(work, nb, n)
+    kk, tmp, spool_drive = _rk_scratch(work, nb, n, ny, na)
     for a in range(na):
         prm = act[a]
         current = prm[A_KMC] * drive_volts[a]                               # §3.2.1.2
         backlash_a[a] = hy.backlash(backlash_a[a], current, prm[A_UW])     # Fig 3.16
         spool_drive[a] = backlash_a[a] / prm[A_IRATED]
-    phi = np.zeros((nb, 3))
-    org = np.zeros((nb, 2))
-    omega = np.zeros(nb)
-    vorg = np.zeros((nb, 2))
-    aorg = np.zeros((nb, 2))
-    jo = np.zeros((nb, 2, n))
-    jw = np.zeros((nb, n))
-    mm = np.zeros((n, n))
-    hh = np.zeros(n)
-    qdd = np.zeros(n)
-    chol = np.zeros((n, n))
-    p1, v1, a1, p2, v2, a2, u, cf = (np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2),
-                                     np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2))
-    j1 = np.zeros((2, n))
-    j2 = np.zeros((2, n))
-    aout = np.zeros(N_ACT_OUT)
-    kk = np.empty((4, ny))
-    tmp = np.empty(ny)
     h = dt_s / n_substeps
     for _ in range(n_substeps):
-        _update_contacts(ystate, n, parent, jtype, origin, angle0, axis, dof, q_lock, feet,
-                         ground, anchors, flags, phi, org, omega, vorg, aorg, jo, jw, p1, v1,
-                         a1, j1)
+        # the contact update leaves the kinematics of ystate = the state of RK4 stage 0
+        ready = _update_contacts(ystate, n, parent, jtype, origin, angle0, axis, dof, q_lock,
+                                 feet, ground, anchors, flags, scratch)
         for stage in range(4):
             if stage == 0:
                 for i in range(ny):
@@ -301,9 +389,8 @@ def integrate_period(ystate, backlash_a, drive_volts, n_substeps, dt_s, n, paren
                 for i in range(ny):
                     tmp[i] = ystate[i] + c * kk[stage - 1, i]
             ok = _derivatives(tmp, kk[stage], n, parent, jtype, origin, angle0, axis, dof,
-                              q_lock, mass, com, inertia, act, springs, feet, ground,
-                              spool_drive, anchors, flags, phi, org, omega, vorg, aorg, jo, jw,
-                              mm, hh, qdd, chol, p1, v1, a1, j1, p2, v2, a2, j2, u, aout, cf)
+                              q_lock, columns, mass, com, inertia, act, springs, feet, ground,
+                              spool_drive, anchors, flags, scratch, ready and stage == 0)
             if not ok:
                 return False
         for i in range(ny):
@@ -321,39 +408,48 @@ def integrate_period(ystate, backlash_a, drive_volts, n_substeps, dt_s, n, paren
     for a in range(na):
         if ystate[2 * n + 3 * a + 2] > 10.0 * act[a, A_PS]:
             return False
+    _outputs(ystate, n, parent, jtype, origin, angle0, axis, dof, q_lock, columns, mass, com,
+             inertia, act, springs, feet, ground, anchors, flags, act_out, spring_out, foot_out,
+             energy, scratch)
     return True
 
 
+def saved_size(n_state: int, n_actuators: int, n_feet: int) -> int:
+    """Length of the ``saved`` buffer of :func:`integrate_period`."""
+    return n_state + n_actuators + 3 * n_feet
+
+
 @njit
-def evaluate_outputs(ystate, n, parent, jtype, origin, angle0, axis, dof, q_lock, mass, com,
-                     inertia, act, springs, feet, ground, anchors, flags, act_out, spring_out,
-                     foot_out, energy) -> None:
+def evaluate_outputs(ystate, n, parent, jtype, origin, angle0, axis, dof, q_lock, columns, mass,
+                     com, inertia, act, springs, feet, ground, anchors, flags, act_out,
+                     spring_out, foot_out, energy, work) -> None:
+    """Ground-truth outputs at the current state (:func:`_outputs`); ``work`` float64
+    scratch of :func:`work_size` entries."""
+    _outputs(ystate, n, parent, jtype, origin, angle0, axis, dof, q_lock, columns, mass, com,
+             inertia, act, springs, feet, ground, anchors, flags, act_out, spring_out, foot_out,
+             energy, _scratch(work, parent.shape[0], n))
+
+
+@njit_inline
+def _outputs(ystate, n, parent, jtype, origin, angle0, axis, dof, q_lock, columns, mass, com,
+             inertia, act, springs, feet, ground, anchors, flags, act_out, spring_out, foot_out,
+             energy, scratch) -> None:
     """Ground-truth outputs at the current state.
 
     ``act_out`` (na, N_ACT_OUT); ``spring_out`` (ns, 2) [extension m, tension N];
     ``foot_out`` (nf, 6) [x, y, vx, vy, F_t, F_n]; ``energy`` (N_ENERGY,) [J]
-    in the order of :data:`ENERGY_TERMS` (conservative parts only).
+    in the order of :data:`ENERGY_TERMS` (conservative parts only);
+    ``scratch`` the views of :func:`_scratch`.
     """
     nb = parent.shape[0]
-    phi = np.zeros((nb, 3))
-    org = np.zeros((nb, 2))
-    omega = np.zeros(nb)
-    vorg = np.zeros((nb, 2))
-    aorg = np.zeros((nb, 2))
-    jo = np.zeros((nb, 2, n))
-    jw = np.zeros((nb, n))
-    mm = np.zeros((n, n))
-    hh = np.zeros(n)
-    p1, v1, a1, p2, v2, a2, u, cf = (np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2),
-                                     np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2))
-    j1 = np.zeros((2, n))
-    j2 = np.zeros((2, n))
+    (phi, org, omega, vorg, aorg, jo, jw, mm, hh, _qdd, _chol, p1, v1, a1, p2, v2, a2, u, cf, j1,
+     j2, _aout) = scratch
     q = ystate[0:n]
     qd = ystate[n:2 * n]
     tree_kinematics(parent, jtype, origin, angle0, axis, dof, q_lock, q, qd, phi, org, omega,
                     vorg, aorg, jo, jw)
-    mass_matrix_and_bias(mass, com, inertia, 0.0, phi, org, omega, vorg, aorg, jo, jw, mm, hh,
-                         p1, v1, a1, j1)
+    mass_matrix_and_bias(mass, com, inertia, 0.0, phi, org, omega, vorg, aorg, jo, jw, columns,
+                         mm, hh, p1, v1, a1, j1)
     for i in range(N_ENERGY):
         energy[i] = 0.0
     ke = 0.0
@@ -602,6 +698,13 @@ class RobotPlant:
         self._spring_out = np.zeros((len(mech.springs), 2))
         self._foot_out = np.zeros((len(mech.feet), 6))
         self._energy = np.zeros(N_ENERGY)
+        self._work = np.zeros(work_size(len(self.tree.names), self.n, self.y.size, self.na))
+        self._saved = np.zeros(saved_size(self.y.size, self.na, len(mech.feet)))
+        # the model arrays are only ever changed in place (SettleDamping), never rebound
+        self._kernel_args = self._args()
+        # True while the outputs (_act_out, ...) are those of the current state: integrate_period
+        # leaves them so; reset() and writes to the state other than step_period() do not
+        self._outputs_fresh = False
         self.time_s = 0.0
         self.period_index = 0
         self.reset()
@@ -609,8 +712,9 @@ class RobotPlant:
     # ---------------------------------------------------------------- set-up
     def _args(self):
         t = self.tree
-        return (self.n, t.parent, t.jtype, t.origin, t.angle0, t.axis, t.dof, t.q_lock, t.mass,
-                t.com, t.inertia, self.act, self.springs, self.feet, self.ground)
+        return (self.n, t.parent, t.jtype, t.origin, t.angle0, t.axis, t.dof, t.q_lock,
+                t.columns, t.mass, t.com, t.inertia, self.act, self.springs, self.feet,
+                self.ground)
 
     def base_pose_of(self, q: np.ndarray) -> np.ndarray:
         """[x, y, pitch] of the body for free coordinates q."""
@@ -705,6 +809,7 @@ class RobotPlant:
                 self.contact_flags[k] = 1.0
         self.time_s = 0.0
         self.period_index = 0
+        self._outputs_fresh = False
 
     # ---------------------------------------------------------------- stepping
     def step_period(self, drive_volts: np.ndarray) -> None:
@@ -720,15 +825,16 @@ class RobotPlant:
                              f'{", ".join(self.robot.actuator_names)}')
         if not math.isfinite(sum(volts.tolist())):
             volts = np.where(np.isfinite(volts), volts, 0.0)
-        saved = (self.y.copy(), self.backlash_a.copy(), self.anchors.copy(),
-                 self.contact_flags.copy())
         n = self.n
+        self._outputs_fresh = False
         ok = integrate_period(self.y, self.backlash_a, volts, self.n_substeps, self.dt_s,
-                              *self._args()[:15], self.anchors, self.contact_flags)
+                              *self._kernel_args, self.anchors, self.contact_flags, self._work,
+                              self._saved, self._act_out, self._spring_out, self._foot_out,
+                              self._energy)
         fell = ok and self._base_free[1] and self.y[self._base_idx[1]] < 0.0
         if fell:
             from .plant import PlantDivergedError
-            self.y[:], self.backlash_a[:], self.anchors[:], self.contact_flags[:] = saved
+            self._restore_saved()
             raise PlantDivergedError(
                 f'robot fell in period {self.period_index} (t = {self.time_s:.3f} s): the hip '
                 f'joint went below the ground (body pitch {self.base_pose_of(self.y)[2]:.2f} rad);'
@@ -736,19 +842,29 @@ class RobotPlant:
         if not ok:
             from .plant import PlantDivergedError
             bad = self.y.copy()
-            self.y[:], self.backlash_a[:], self.anchors[:], self.contact_flags[:] = saved
+            self._restore_saved()
             raise PlantDivergedError(
                 f'robot plant diverged in period {self.period_index} (t = {self.time_s:.3f} s): '
                 f'q = {np.round(bad[:n], 4).tolist()}, qd = {np.round(bad[n:2 * n], 2).tolist()}, '
                 f'pressures = {np.round(bad[2 * n + 2::3] / 1e5, 1).tolist()} bar, '
                 f'drive {volts.tolist()} V')
+        self._outputs_fresh = True
         self.period_index += 1
         self.time_s = self.period_index * self.dt_s
 
+    def _restore_saved(self) -> None:
+        """Put the state back to before the last integrate_period (its ``saved`` buffer)."""
+        ny, na, nf = self.y.size, self.na, self.contact_flags.size
+        sv = self._saved
+        self.y[:] = sv[:ny]
+        self.backlash_a[:] = sv[ny:ny + na]
+        self.anchors[:] = sv[ny + na:ny + na + 2 * nf].reshape(nf, 2)
+        self.contact_flags[:] = sv[ny + na + 2 * nf:]
+
     # ---------------------------------------------------------------- outputs
     def _evaluate(self) -> None:
-        evaluate_outputs(self.y, *self._args(), self.anchors, self.contact_flags, self._act_out,
-                         self._spring_out, self._foot_out, self._energy)
+        evaluate_outputs(self.y, *self._kernel_args, self.anchors, self.contact_flags,
+                         self._act_out, self._spring_out, self._foot_out, self._energy, self._work)
 
     def energy_j(self) -> dict:
         """Conservative energy terms [J] (see :data:`ENERGY_TERMS`) and their ``total``."""
@@ -792,8 +908,15 @@ class RobotPlant:
         Same values as the snapshot's fields of the same names: what the
         sensors see (piston positions and pressures, heel joint angles), the
         leg-spring extensions, which feet touch the ground and the body pose.
+
+        Right after :meth:`step_period` it reads the outputs the integration
+        kernel left for the new state instead of evaluating them again (the
+        same kernel code on the same state: the same values).  After writing
+        :attr:`y`, :attr:`anchors` or the model arrays directly, call
+        :meth:`snapshot` (which always evaluates) or step first.
         """
-        self._evaluate()
+        if not self._outputs_fresh:
+            self._evaluate()
         o = self._act_out
         y = self.y
         body_pose = y[self._base_idx] if self._all_base_free else \
