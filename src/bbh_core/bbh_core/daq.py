@@ -112,6 +112,10 @@ class SensorEmulator:
         self._enc_ch = list(mech.encoder_joint_channels) if mech is not None else []
         self._counts_per_rad = (s.encoder_counts_per_rev, 2.0 * math.pi)
         self._wrap = 1 << d.encoder_bits
+        self._n_analog_in = d.analog_in_channels
+        # the scalar arguments of _analog_inputs (the params are frozen dataclasses)
+        self._adc_args = (s.pot_volts_per_m, self._pot_limit_v, s.pressure_pa_per_v,
+                          s.pressure_max_v, *self._adc)
 
     def analog_inputs_v(self, piston_position_m, piston_pressure_pa: np.ndarray | None = None
                         ) -> np.ndarray:
@@ -123,15 +127,13 @@ class SensorEmulator:
         if piston_pressure_pa is None:
             snap = piston_position_m
             piston_position_m, piston_pressure_pa = snap.piston_position_m, snap.piston_pressure_pa
-        s, d = self.robot.sensors, self.robot.daq
         y = np.asarray(piston_position_m, dtype=float)
         p = np.asarray(piston_pressure_pa, dtype=float)
-        a = np.zeros(d.analog_in_channels)
+        a = np.zeros(self._n_analog_in)
         if y.shape == self._pot_ch.shape and p.shape == self._p_ch.shape:
-            _analog_inputs(y, p, self._pot_ch, self._p_ch, s.pot_volts_per_m,
-                           self._pot_limit_v, s.pressure_pa_per_v, s.pressure_max_v,
-                           *self._adc, a)
+            _analog_inputs(y, p, self._pot_ch, self._p_ch, *self._adc_args, a)
             return a
+        s, d = self.robot.sensors, self.robot.daq
         a[self._pot_ch] = np.clip(y * s.pot_volts_per_m, -self._pot_limit_v,
                                   self._pot_limit_v)
         a[self._p_ch] = np.clip(p / s.pressure_pa_per_v, 0.0, s.pressure_max_v)
@@ -181,6 +183,12 @@ class Calibration:
         self.output_limit_v = valve.input_limit_v
         self.n_actuators = len(robot.actuators)
         self._dac = _converter(d)
+        # per-period constants (the params are frozen dataclasses)
+        self._actuator_names = robot.actuator_names
+        self._n_analog_in = d.analog_in_channels
+        self._n_analog_out = d.analog_out_channels
+        self._pot_volts_per_m = robot.sensors.pot_volts_per_m
+        self._pa_per_v = robot.sensors.pressure_pa_per_v
 
     def to_si(self, analog_in_v: np.ndarray) -> MeasuredState:
         """Convert one ADC sample, shape (analog_in_channels,), to SI."""
@@ -189,13 +197,12 @@ class Calibration:
     def to_si_and_volts(self, analog_in_v: np.ndarray
                         ) -> tuple[MeasuredState, np.ndarray, np.ndarray]:
         """:meth:`to_si` plus the potentiometer and pressure channel voltages it read [V]."""
-        s = self.robot.sensors
         a = np.asarray(analog_in_v, dtype=float)
-        if a.shape != (self.robot.daq.analog_in_channels,):
+        if a.shape != (self._n_analog_in,):
             raise ValueError(f'analog_in_v has shape {a.shape}, expected '
-                             f'({self.robot.daq.analog_in_channels},)')
+                             f'({self._n_analog_in},)')
         pot_v, p_v = a[self._pot_ch], a[self._p_ch]
-        return (MeasuredState(pot_v / s.pot_volts_per_m, p_v * s.pressure_pa_per_v),
+        return (MeasuredState(pot_v / self._pot_volts_per_m, p_v * self._pa_per_v),
                 pot_v, p_v)
 
     def encoder_angles_rad(self, counts: np.ndarray) -> np.ndarray:
@@ -214,7 +221,7 @@ class Calibration:
 
     def null_outputs_v(self) -> np.ndarray:
         """DAC voltages with every valve at null, shape (analog_out_channels,)."""
-        return np.zeros(self.robot.daq.analog_out_channels)
+        return np.zeros(self._n_analog_out)
 
     def drive_to_outputs_v(self, drive: np.ndarray, dither_v: float | np.ndarray = 0.0
                            ) -> np.ndarray:
@@ -227,10 +234,13 @@ class Calibration:
         d = np.asarray(drive, dtype=float)
         if d.shape != (self.n_actuators,):
             raise CommandRejected(f'valve command has {d.size} values, expected '
-                                  f'{self.n_actuators} ({", ".join(self.robot.actuator_names)})')
-        for name, value in zip(self.robot.actuator_names, d.tolist()):
-            if not math.isfinite(value):
-                raise CommandRejected(f'valve command for {name!r} is {value!r}; valve set to null')
+                                  f'{self.n_actuators} ({", ".join(self._actuator_names)})')
+        values = d.tolist()
+        if not math.isfinite(sum(values)):      # else every value is finite
+            for name, value in zip(self._actuator_names, values):
+                if not math.isfinite(value):
+                    raise CommandRejected(f'valve command for {name!r} is {value!r}; valve set '
+                                          'to null')
         out = self.null_outputs_v()
         if isinstance(dither_v, float) and len(self._valve_ch) == len(d):
             _dac_outputs(d, self.volts_per_unit_drive, dither_v, self.output_limit_v,

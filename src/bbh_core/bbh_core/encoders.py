@@ -53,6 +53,8 @@ class EncoderDecoder:
         """Take one sample of every counter, shape (encoder_channels,); return angles [rad]."""
         modulus = 1 << self.bits
         half = modulus >> 1
+        if type(raw_counts) is np.ndarray:
+            raw_counts = raw_counts.tolist()        # Python ints, as int() of each element
         raw = [int(raw_counts[c]) % modulus for c in self._channel_list]
         if self._raw_last is None:
             count = raw

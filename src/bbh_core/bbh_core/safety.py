@@ -104,12 +104,14 @@ class SafetySupervisor:
             self.counters.nan_commands += 1
             self._drive = self._null.copy()
             return f'command has {d.size} values, expected {self.n} ({", ".join(self.names)})'
-        bad = [f'{name}={value!r}' for name, value in zip(self.names, d.tolist())
-               if not math.isfinite(value)]
-        if bad:
-            self.counters.nan_commands += 1
-            self._drive = self._null.copy()
-            return f'non-finite command {", ".join(bad)}; valves set to null'
+        values = d.tolist()
+        if not math.isfinite(sum(values)):      # else every value is finite
+            bad = [f'{name}={value!r}' for name, value in zip(self.names, values)
+                   if not math.isfinite(value)]
+            if bad:
+                self.counters.nan_commands += 1
+                self._drive = self._null.copy()
+                return f'non-finite command {", ".join(bad)}; valves set to null'
         self._drive = d.copy()
         return None
 
@@ -194,7 +196,8 @@ class SafetySupervisor:
         """Zero each drive that pushes further into an end stop within the margin."""
         edge = self.limits.half_stroke_m - self.limits.soft_limit_margin_m
         y = np.asarray(piston_position_m, dtype=float)
-        d = np.array(drive, dtype=float)
+        d = drive.copy() if type(drive) is np.ndarray and drive.dtype == np.float64 else \
+            np.array(drive, dtype=float)
         if y.shape != d.shape:                       # broadcasting, as the array form
             into_end = ((y >= edge) & (d > 0.0)) | ((y <= -edge) & (d < 0.0))
             if into_end.any():

@@ -159,10 +159,11 @@ class ControllerSwitcher:
             raise ValueError(f'controller {self.active_name!r} returned {drive!r}; need '
                              f'{self.n_actuators} finite drives')
         values = drive.tolist()
-        for v in values:
-            if not math.isfinite(v):
-                raise ValueError(f'controller {self.active_name!r} returned {drive!r}; need '
-                                 f'{self.n_actuators} finite drives')
+        if not math.isfinite(sum(values)):      # else every value is finite
+            for v in values:
+                if not math.isfinite(v):
+                    raise ValueError(f'controller {self.active_name!r} returned {drive!r}; '
+                                     f'need {self.n_actuators} finite drives')
         drive = np.array([-1.0 if v < -1.0 else 1.0 if v > 1.0 else v for v in values])
         self.last_drive = drive
         return drive

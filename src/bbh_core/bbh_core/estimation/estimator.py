@@ -266,7 +266,8 @@ class HopperEstimator:
         if self.needs_heel_angles:
             if heel_angle_rad is None:
                 raise ValueError('articulated legs need heel encoder angles')
-            heel = [float(a) for a in heel_angle_rad]
+            heel = heel_angle_rad.tolist() if type(heel_angle_rad) is np.ndarray \
+                and heel_angle_rad.dtype == np.float64 else [float(a) for a in heel_angle_rad]
             if len(heel) != self.n_legs:
                 raise ValueError(f'need {self.n_legs} heel angles, got {len(heel)}')
         else:
@@ -294,7 +295,8 @@ class HopperEstimator:
                        self.tip_normal_m, self.kin.legs_state_consts, hx, hy, cp, sp, ls_arr,
                        feet_arr)
             ls = ls_arr.tolist()
-            feet_x, feet_y = feet_arr[:, 0].tolist(), feet_arr[:, 1].tolist()
+            feet = feet_arr.tolist()
+            feet_x, feet_y = [f[0] for f in feet], [f[1] for f in feet]
         else:
             ls = self.gas_spring.spring_displacement_m(p[self.leg_index]).tolist()
             feet_x, feet_y = [], []

@@ -10,10 +10,12 @@ from .._jit import njit
 
 @njit
 def _derivative_step(x, x_prev, v, a, dt_s) -> None:
-    """v_i <- a v_i + (1 - a)(x_i - x_prev_i)/dt in place, element by element (vectors)."""
+    """v_i <- a v_i + (1 - a)(x_i - x_prev_i)/dt, then x_prev_i <- x_i, in place,
+    element by element (vectors)."""
     b = 1.0 - a
     for i in range(x.shape[0]):
         v[i] = a * v[i] + b * ((x[i] - x_prev[i]) / dt_s)
+        x_prev[i] = x[i]
 
 
 class FilteredDerivative:
@@ -37,14 +39,18 @@ class FilteredDerivative:
         self._v = None
 
     def update(self, x) -> np.ndarray:
+        xp = self._x
+        if xp is not None and type(x) is np.ndarray and x.dtype == np.float64 \
+                and x.ndim == 1 and x.shape == xp.shape:
+            _derivative_step(x, xp, self._v, self.a, self.dt_s)    # keeps x in self._x
+            return self._v.copy()
         x = np.array(x, dtype=float)
-        if self._x is None:
+        if xp is None:
             self._x = x
             self._v = np.zeros_like(x)
             return self._v.copy()
-        if x.ndim == 1 and x.shape == self._x.shape:
-            _derivative_step(x, self._x, self._v, self.a, self.dt_s)
-            self._x = x
+        if x.ndim == 1 and x.shape == xp.shape:
+            _derivative_step(x, xp, self._v, self.a, self.dt_s)
             return self._v.copy()
         raw = (x - self._x) / self.dt_s
         self._v = self.a * self._v + (1.0 - self.a) * raw
