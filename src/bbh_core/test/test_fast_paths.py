@@ -106,6 +106,39 @@ def test_filtered_derivative_vector_path_equals_the_array_path():
     assert v == pytest.approx([2.0, -1.0, 0.0], abs=1e-9)
 
 
+def test_filtered_derivative_of_one_buffer_rewritten_in_place():
+    """The derivative keeps its own copy of the last sample: a caller that rewrites one
+    input buffer every period gets what fresh arrays give."""
+    rng = np.random.default_rng(7)       # own generator: RNG's sequence stays the other tests'
+    fresh, reused = FilteredDerivative(1e-3, 50.0), FilteredDerivative(1e-3, 50.0)
+    buf = np.zeros(3)
+    for row in np.cumsum(rng.normal(0.0, 1e-4, (200, 3)), axis=0):
+        buf[:] = row
+        assert np.array_equal(reused.update(buf), fresh.update(row.copy()))
+
+
+def test_mass_matrix_over_ancestor_columns_equals_the_dense_sums(bbh2_values):
+    """M and h summed over each body's ancestor columns only = the sums over all n columns
+    (the skipped terms are exact zeros), bit for bit, at random states of the planar BBH2."""
+    from bbh_core.mechanics import mass_matrix_and_bias
+    from bbh_core.params import RobotParams
+    plant = make_plant(RobotParams.from_values(dict(bbh2_values, **{'robot.rig': 'planar'})))
+    t, n = plant.tree, plant.n
+    dense = np.zeros_like(t.columns)
+    dense[:, 0] = n
+    dense[:, 1:] = np.arange(n)
+    assert (t.columns[:, 0] < n).any()                   # the legs do not move each other
+    rng = np.random.default_rng(8)
+    for _ in range(50):
+        t.update(plant.y[:n] + rng.normal(0.0, 0.2, n), rng.normal(0.0, 2.0, n))
+        m, h = t.mass_matrix(9.81)
+        m_dense, h_dense = np.zeros((n, n)), np.zeros(n)
+        mass_matrix_and_bias(t.mass, t.com, t.inertia, 9.81, t.phi, t.org, t.omega, t.vorg,
+                             t.aorg, t.jo, t.jw, dense, m_dense, h_dense, np.zeros(2),
+                             np.zeros(2), np.zeros(2), np.zeros((2, n)))
+        assert np.array_equal(m, m_dense) and np.array_equal(h, h_dense)
+
+
 def test_encoder_decoder_equals_the_wrap_delta_form():
     """24-bit counters (Table 3.10) unwrapped across the wrap, 8000 counts/rev (§3.1.3.2)."""
     dec = EncoderDecoder([0, 1], 8000, 24)

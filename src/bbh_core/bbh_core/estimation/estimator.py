@@ -186,6 +186,8 @@ class HopperEstimator:
         self.annulus_area_m2 = np.array([a.annulus_area_m2 for a in acts])
         self.supply_pressure_pa = robot.supply_pressure_pa
         self._supply_force_n = self.supply_pressure_pa * self.annulus_area_m2   # P_s A_a
+        # eq 17 per actuator in plain floats: (A_p, P_s A_a) pairs
+        self._force_terms = list(zip(self.piston_area_m2.tolist(), self._supply_force_n.tolist()))
         self._leg_list = self.leg_index.tolist()
         self._hip_xy = (float(self.hip_in_body_m[0]), float(self.hip_in_body_m[1]))
         if self.leg_kind == 'telescopic':
@@ -273,13 +275,14 @@ class HopperEstimator:
         else:
             heel = None
         ys = y.tolist()
-        ok = math.isfinite(sum(ys) + sum(p.tolist()) + body_pitch_rad
-                           + (sum(heel) if heel else 0.0))
+        ps = p.tolist()
+        ok = math.isfinite(sum(ys) + sum(ps) + body_pitch_rad + (sum(heel) if heel else 0.0))
         if not ok:
             raise ValueError(f'non-finite sensor reading at t={t_s}: positions {y.tolist()}, '
                              f'pressures {p.tolist()}, heel {heel}, pitch {body_pitch_rad}')
         vel = self._d_piston.update(y)
-        force = p * self.piston_area_m2 - self._supply_force_n        # Paper 3 eq 17
+        force = np.array([pi * ap - fs                                  # Paper 3 eq 17
+                          for pi, (ap, fs) in zip(ps, self._force_terms)])
         yl = [ys[i] for i in self._leg_list]
         phi = self.thigh_mid_rad if self.hip_crank is None else \
             self.hip_crank.thigh_angle_rad(ys[self.hip_index])
