@@ -123,16 +123,18 @@ class SafetySupervisor:
         :param pressure_v: pressure transducer voltages, shape (n_actuators,) [V].
         """
         lim, tol = self.limits, self.limits.sensor_tolerance_v
+        pot_max_v = lim.pot_limit_v + tol
         cause = None
         for name, v in zip(self.names, np.asarray(pot_v, dtype=float).tolist()):
-            if not abs(v) <= lim.pot_limit_v + tol:
+            if not abs(v) <= pot_max_v:
                 cause = (f'sensor fault: {name} potentiometer reads {v:.3f} V, outside its '
                          f'physical range ±{lim.pot_limit_v:g} V (broken wire?)')
                 self._count_sensor(f'{name}.position')
                 break
         if cause is None:
+            p_max_v = lim.pressure_max_v + tol
             for name, v in zip(self.names, np.asarray(pressure_v, dtype=float).tolist()):
-                if not -tol <= v <= lim.pressure_max_v + tol:
+                if not -tol <= v <= p_max_v:
                     cause = (f'sensor fault: {name} pressure reads {v:.3f} V, outside the '
                              f'transducer range 0-{lim.pressure_max_v:g} V')
                     self._count_sensor(f'{name}.pressure')

@@ -182,8 +182,9 @@ class ModalLoop:
             raise ValueError(f'need {self.n} piston positions, got shape {y.shape}')
         i1, i2 = self.legs
         hip = self.hip
-        y1, y2 = float(y[i1]), float(y[i2])
-        yh = float(y[hip]) if hip is not None else 0.0
+        yl = y.tolist() if y.dtype == np.float64 else [float(v) for v in y]
+        y1, y2 = yl[i1], yl[i2]
+        yh = yl[hip] if hip is not None else 0.0
         ya, yr = 0.5 * (y1 + y2), y1 - y2
         self.last_modal_m = np.array([ya, yr, yh])
         e0 = average_demand_m - ya
