@@ -104,12 +104,14 @@ class SafetySupervisor:
             self.counters.nan_commands += 1
             self._drive = self._null.copy()
             return f'command has {d.size} values, expected {self.n} ({", ".join(self.names)})'
-        bad = [f'{name}={value!r}' for name, value in zip(self.names, d.tolist())
-               if not math.isfinite(value)]
-        if bad:
-            self.counters.nan_commands += 1
-            self._drive = self._null.copy()
-            return f'non-finite command {", ".join(bad)}; valves set to null'
+        values = d.tolist()
+        if not math.isfinite(sum(values)):      # else every value is finite
+            bad = [f'{name}={value!r}' for name, value in zip(self.names, values)
+                   if not math.isfinite(value)]
+            if bad:
+                self.counters.nan_commands += 1
+                self._drive = self._null.copy()
+                return f'non-finite command {", ".join(bad)}; valves set to null'
         self._drive = d.copy()
         return None
 
@@ -121,16 +123,18 @@ class SafetySupervisor:
         :param pressure_v: pressure transducer voltages, shape (n_actuators,) [V].
         """
         lim, tol = self.limits, self.limits.sensor_tolerance_v
+        pot_max_v = lim.pot_limit_v + tol
         cause = None
         for name, v in zip(self.names, np.asarray(pot_v, dtype=float).tolist()):
-            if not abs(v) <= lim.pot_limit_v + tol:
+            if not abs(v) <= pot_max_v:
                 cause = (f'sensor fault: {name} potentiometer reads {v:.3f} V, outside its '
                          f'physical range ±{lim.pot_limit_v:g} V (broken wire?)')
                 self._count_sensor(f'{name}.position')
                 break
         if cause is None:
+            p_max_v = lim.pressure_max_v + tol
             for name, v in zip(self.names, np.asarray(pressure_v, dtype=float).tolist()):
-                if not -tol <= v <= lim.pressure_max_v + tol:
+                if not -tol <= v <= p_max_v:
                     cause = (f'sensor fault: {name} pressure reads {v:.3f} V, outside the '
                              f'transducer range 0-{lim.pressure_max_v:g} V')
                     self._count_sensor(f'{name}.pressure')
@@ -194,7 +198,8 @@ class SafetySupervisor:
         """Zero each drive that pushes further into an end stop within the margin."""
         edge = self.limits.half_stroke_m - self.limits.soft_limit_margin_m
         y = np.asarray(piston_position_m, dtype=float)
-        d = np.array(drive, dtype=float)
+        d = drive.copy() if type(drive) is np.ndarray and drive.dtype == np.float64 else \
+            np.array(drive, dtype=float)
         if y.shape != d.shape:                       # broadcasting, as the array form
             into_end = ((y >= edge) & (d > 0.0)) | ((y <= -edge) & (d < 0.0))
             if into_end.any():
