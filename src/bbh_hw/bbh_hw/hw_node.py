@@ -265,7 +265,8 @@ class HwNode(LifecycleNode):
         if self.pending_k is not None and self.pending_k != k:
             self.jitter.add_overrun()
             self._answer()                       # real-time mode: the command was late
-        if k != self.last_sample_k:
+        new_period = k != self.last_sample_k
+        if new_period:
             self.jitter.add_arrival(now)
             if self.last_sample_k >= 0 and k > self.last_sample_k + 1:
                 self.jitter.add_missed(k - self.last_sample_k - 1)
@@ -273,7 +274,8 @@ class HwNode(LifecycleNode):
         self.pending_k, self.pending_stamp = k, msg.header.stamp
         self.pending_deadline = now + self.values['answer_timeout_s']
         measured = self.io.on_sample(k, msg.analog_in_v, msg.encoder_counts)
-        if self.imu_decoder is not None and len(msg.imu_serial):
+        # a repeated sample (the simulator's start-up handshake) must not feed its bytes twice
+        if self.imu_decoder is not None and new_period and len(msg.imu_serial):
             reading = self.imu_decoder.feed(msg.imu_serial.tobytes())
             if reading is not None:
                 self.latest_imu = self._imu_msg(reading, msg.header.stamp)
