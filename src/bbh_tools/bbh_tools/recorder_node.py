@@ -17,6 +17,8 @@ Parameters (node section ``bbh_recorder``):
 ``qos_depth``           int    reliable keep-last depth per subscription, default 1000
 ``flush_interval_s``    float  wall time between hand-overs to the OS [s], default 0.01;
                                bounds what a kill -9 loses
+``batch_interval_s``    float  wall time the spin loop sleeps between batches [s],
+                               default 0.005; 0 = wake for every message
 
 Readiness: the node publishes ``diagnostic_msgs/DiagnosticStatus`` on
 ``/bbh/recorder/status`` (transient local), one ``KeyValue`` per recorded
@@ -71,6 +73,11 @@ RECORDER_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('flush_interval_s', 'float',
               'wall time between hand-overs of buffered data to the OS [s]; a kill -9 '
               'loses at most about this much', default=0.01, minimum=0.0),
+    ParamSpec('batch_interval_s', 'float',
+              'wall time the spin loop sleeps between batches of messages [s]: DDS queues '
+              'what arrives meanwhile (reliable, qos_depth deep) and the batch is written in '
+              'one go, instead of the executor thread waking for each message; 0 = wake for '
+              'every message', default=0.005, minimum=0.0, maximum=0.1),
 )
 
 
@@ -123,6 +130,7 @@ class RecorderNode(Node):
             classes.append(_message_class(msgtype, f'topics[{i}]'))
 
         self._stop_requested = False
+        self._batch_interval_s = values['batch_interval_s']
         self._unclocked = 0             # messages stamped before the first /clock
         self._clock = self.get_clock()
         self._writer = SegmentedBagWriter(
@@ -222,9 +230,14 @@ class RecorderNode(Node):
         """
         executor = make_executor()
         executor.add_node(self)
+        batch_s = self._batch_interval_s
         try:
             while rclpy.ok() and not self._stop_requested:
-                executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+                if batch_s > 0.0:
+                    time.sleep(batch_s)
+                    self._take_batch(executor)
+                else:
+                    executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
                 self._writer.flush_if_due()
                 self.publish_status_if_changed()
             # drain: write what DDS delivers after the stop request, until it goes quiet
@@ -239,6 +252,30 @@ class RecorderNode(Node):
         finally:
             executor.remove_node(self)
             executor.shutdown()
+
+    def _take_batch(self, executor, max_events: int = 10_000) -> None:
+        """Run every queued callback without blocking (``spin_once(0)`` until two in a row
+        write nothing, or ``max_events``).
+
+        The recorder is off the lock-step path, so it need not wake for each of
+        the ~8 messages per 1 ms period: every wake-up is a context switch
+        (futex) on the 2 shared cores.  Sleeping ``batch_interval_s`` between
+        batches leaves the messages in the DDS reader queues (reliable,
+        ``qos_depth`` deep) and takes them in arrival order, so stamps and
+        the written order are those of a per-message loop.
+        """
+        spin_once = executor.spin_once
+        writer = self._writer
+        idle = 0
+        for _ in range(max_events):
+            count = writer.message_count
+            spin_once(timeout_sec=0.0)
+            if writer.message_count == count:
+                idle += 1
+                if idle >= 2:
+                    return
+            else:
+                idle = 0
 
     def destroy_node(self) -> None:
         """Close the recording (last segment gets its metadata.yaml), then the node.
