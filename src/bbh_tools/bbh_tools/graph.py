@@ -72,6 +72,10 @@ def node_environment(domain_id: int) -> dict[str, str]:
     env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
     env['PYTHONUNBUFFERED'] = '1'
     env['PYTHONFAULTHANDLER'] = '1'     # a node stuck at stop dumps its threads' stacks (SIGABRT)
+    # Fast DDS writer timing for the 1 kHz loop (node_support.DDS_PROFILE_FILE says why);
+    # every node's main() sets the same default itself, so ros2 run gets it too.
+    from bbh_tools.node_support import use_dds_profile
+    use_dds_profile(env)
     return env
 
 

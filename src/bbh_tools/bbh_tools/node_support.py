@@ -9,6 +9,7 @@ and unknown keys in a params file are rejected by name.
 from __future__ import annotations
 
 import os
+import pathlib
 import sys
 from typing import Any, Iterable
 
@@ -24,6 +25,9 @@ class LoopbackRequiredError(RuntimeError):
 def require_localhost_discovery(environ: dict[str, str] | None = None) -> None:
     """Refuse to start unless DDS discovery is confined to loopback.
 
+    Called with no argument (a node's ``main()``, before ``rclpy.init``), it
+    also applies the bbh Fast DDS profile (:func:`use_dds_profile`).
+
     :raises LoopbackRequiredError: naming the offending value.
     """
     env = os.environ if environ is None else environ
@@ -33,6 +37,29 @@ def require_localhost_discovery(environ: dict[str, str] | None = None) -> None:
             f'ROS_AUTOMATIC_DISCOVERY_RANGE={value!r}: bbh nodes only run with '
             f'ROS_AUTOMATIC_DISCOVERY_RANGE={REQUIRED_DISCOVERY_RANGE} so that DDS traffic '
             'never leaves loopback (export it, or start through ./bbh)')
+    if environ is None:
+        use_dds_profile()
+
+
+#: Fast DDS reads its XML profiles from this variable when the first participant is made.
+DDS_PROFILE_ENV = 'FASTRTPS_DEFAULT_PROFILES_FILE'
+#: The profile of every bbh node: reliable writers' NACK-suppression timer at 10 ms instead
+#: of 0, i.e. not one wake-up of the Fast DDS event thread per publish and matched reader
+#: (the file says why and what was measured).  Transports and discovery are not touched.
+DDS_PROFILE_FILE = pathlib.Path(__file__).with_name('fastdds_profiles.xml')
+
+
+def use_dds_profile(environ: dict[str, str] | None = None) -> None:
+    """Point ``FASTRTPS_DEFAULT_PROFILES_FILE`` at :data:`DDS_PROFILE_FILE` unless it is set.
+
+    Called by :func:`require_localhost_discovery`, i.e. by every node's
+    ``main()`` before ``rclpy.init``, so nodes started by ``ros2 run``, the
+    launcher or a test all get it; :func:`bbh_tools.graph.node_environment`
+    sets it too.  A profile the user has exported wins.
+    """
+    env = os.environ if environ is None else environ
+    if DDS_PROFILE_FILE.is_file():
+        env.setdefault(DDS_PROFILE_ENV, str(DDS_PROFILE_FILE))
 
 
 def _ros_type(spec: ParamSpec):
