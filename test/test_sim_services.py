@@ -53,7 +53,7 @@ def test_pause_then_reset_restarts_the_run_at_period_zero(tmp_path):
             while 'recording' not in graph.log('recorder') and time.monotonic() < deadline:
                 time.sleep(0.05)                # the recorder's set-up is done before the sim
             graph.start('sim', {'wait_for_subscribers':
-                                '["/bbh/daq/sample=2","/bbh/hw/state=2","/clock=2",'
+                                '["/bbh/daq/sample=2","/bbh/hw/state=2","/clock=1",'
                                 '"/bbh/control/valve_command=2","/bbh/daq/command=2"]'})
             while 'graph connected' not in graph.log('sim') and time.monotonic() < deadline:
                 time.sleep(0.05)

@@ -183,9 +183,9 @@ def topics_parameter(topics=BENCH_TOPICS) -> str:
 START_ORDER = ('recorder', 'hw', 'estimator', 'controller', 'sim')
 
 #: The bench graph's simulator waits for: hw + recorder on the samples, controller + recorder
-#: on the hw state, sim + recorder on the commands; /clock: the recorder records it and
-#: stamps with it (its time source).
-BENCH_WAIT_FOR = ('/bbh/daq/sample=2', '/bbh/hw/state=2', '/clock=2',
+#: on the hw state, sim + recorder on the commands; /clock: the recorder, which records it
+#: and stamps with the recorded /clock (one reader: recorder_node's module docstring).
+BENCH_WAIT_FOR = ('/bbh/daq/sample=2', '/bbh/hw/state=2', '/clock=1',
                   '/bbh/control/valve_command=2', '/bbh/daq/command=2')
 
 

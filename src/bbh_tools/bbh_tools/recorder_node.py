@@ -7,6 +7,11 @@ node stands in for ``ros2 bag record``.  Every listed topic is subscribed with
 
 Each message is stamped with the node clock at reception (``/clock`` time when
 ``use_sim_time`` is true; 0 for messages that arrive before the first clock).
+With ``use_sim_time`` and ``/clock`` among the recorded topics, that time is
+read from the recorded ``/clock`` messages themselves (sec and nanosec from
+the CDR bytes) instead of from rclpy's own ``/clock`` subscription, which is
+then dropped: the same stamps, one reader and one Python callback less per
+1 ms period (the simulator publishes ``/clock`` to one reader instead of two).
 
 Parameters (node section ``bbh_recorder``):
 
@@ -36,6 +41,7 @@ from __future__ import annotations
 import importlib
 import re
 import signal
+import struct
 import time
 from types import FrameType
 from typing import Any, Callable
@@ -44,6 +50,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
@@ -59,6 +66,21 @@ DRAIN_MAX_S = 5.0       # never drain longer than this [s]
 SPIN_TIMEOUT_S = 0.02       # idle wake-up: bounds signal latency and the idle flush delay
 STATUS_POLL_S = 0.05        # wall time between checks of the matched publisher counts
 _TYPE_RE = re.compile(r'^[A-Za-z][A-Za-z0-9_]*/msg/[A-Za-z][A-Za-z0-9_]*$')
+CLOCK_TOPIC = '/clock'
+CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
+_CLOCK_LE = struct.Struct('<iI')      # builtin_interfaces/Time: int32 sec, uint32 nanosec
+_CLOCK_BE = struct.Struct('>iI')
+
+
+def clock_ns_from_cdr(raw: bytes) -> int:
+    """Time [ns] of a serialised ``rosgraph_msgs/msg/Clock``.
+
+    ``raw`` is the CDR payload as rclpy hands it to a raw subscription: a
+    4-byte encapsulation header (byte 1 odd = little-endian), then the
+    ``clock`` field's int32 ``sec`` and uint32 ``nanosec``.
+    """
+    sec, nanosec = (_CLOCK_LE if raw[1] & 1 else _CLOCK_BE).unpack_from(raw, 4)
+    return sec * 1_000_000_000 + nanosec
 
 RECORDER_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('topics', 'str[]', 'topics to record, each "topic_name:pkg/msg/Type", e.g. '
@@ -132,6 +154,15 @@ class RecorderNode(Node):
         self._stop_requested = False
         self._batch_interval_s = values['batch_interval_s']
         self._unclocked = 0             # messages stamped before the first /clock
+        # sim time from the recorded /clock (module docstring); else the node clock
+        self._clock_topic: str | None = None
+        self._sim_time_ns = 0
+        clock_resolved = self.resolve_topic_name(CLOCK_TOPIC)
+        if self.get_parameter('use_sim_time').value and any(
+                self.resolve_topic_name(t) == clock_resolved and ty == CLOCK_TYPE
+                for t, ty in pairs):
+            self._clock_topic = clock_resolved
+            self.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, False)])
         self._clock = self.get_clock()
         self._writer = SegmentedBagWriter(
             values['output_dir'], storage_id=values['storage_id'],
@@ -196,18 +227,34 @@ class RecorderNode(Node):
         of their own.)
         """
         ns = self._clock.now().nanoseconds
-        if ns == 0 and not self._unclocked:
-            self.get_logger().info('no /clock processed yet: stamping 0 until it arrives')
         if ns == 0:
-            self._unclocked += 1
+            self._note_unclocked()
         return ns
+
+    def _note_unclocked(self) -> None:
+        if not self._unclocked:
+            self.get_logger().info('no /clock processed yet: stamping 0 until it arrives')
+        self._unclocked += 1
 
     def _make_callback(self, topic: str) -> Callable[[bytes], None]:
         write = self._writer.write
-        stamp = self._stamp_ns
+        if self._clock_topic is None:
+            stamp = self._stamp_ns
 
-        def on_message(raw: bytes) -> None:
-            write(topic, stamp(), raw)
+            def on_message(raw: bytes) -> None:
+                write(topic, stamp(), raw)
+        elif topic == self._clock_topic:
+            def on_message(raw: bytes) -> None:
+                t_ns = self._sim_time_ns = clock_ns_from_cdr(raw)
+                if t_ns == 0:
+                    self._note_unclocked()
+                write(topic, t_ns, raw)
+        else:
+            def on_message(raw: bytes) -> None:
+                t_ns = self._sim_time_ns
+                if t_ns == 0:
+                    self._note_unclocked()
+                write(topic, t_ns, raw)
         return on_message
 
     @property

@@ -46,7 +46,7 @@ GRAPHS = {
     'bench': (('recorder', 'hw', 'controller', 'sim'), BENCH_TOPICS, BENCH_WAIT_FOR),
     # sim -> hw -> estimator -> controller (input hopper_state) -> hw -> sim; recorder on each
     'estimator_chain': (('recorder', 'hw', 'estimator', 'controller', 'sim'), HOPPER_TOPICS,
-                        ('/bbh/daq/sample=1', '/bbh/hw/state=2', '/clock=2',
+                        ('/bbh/daq/sample=1', '/bbh/hw/state=2', '/clock=1',
                          '/bbh/estimation/hopper_state=2', '/bbh/control/valve_command=2',
                          '/bbh/sim/body_truth=1')),
 }
