@@ -74,6 +74,11 @@ class ControllerNode(Node):
         self._joint_names: list[str] | None = None      # HwState joint order, cached
         self._pos_idx: list[int] = []
         self.faults = 0
+        # Built once, refilled each period (publish serialises at the call): the constant
+        # fields (names) are not set again, and no Header/Time objects are made per period.
+        self._cmd_msg = ValveCommand(names=self.names)
+        self._ref_msg = JointState()
+        self._ref_names: list[str] | None = None
         qos = ns.lockstep_qos()
         self.command_pub = self.create_publisher(ValveCommand, ns.TOPIC_VALVE_COMMAND, qos)
         self.reference_pub = self.create_publisher(JointState, ns.TOPIC_REFERENCE, qos)
@@ -126,19 +131,20 @@ class ControllerNode(Node):
             self.faults += 1
             self.get_logger().error(f'period {period_index}: {error}; null drive sent '
                                     f'({self.faults} faults)')
-        cmd = ValveCommand()
+        cmd = self._cmd_msg
         cmd.header.stamp = stamp
         cmd.period_index = period_index
-        cmd.names = self.names
         cmd.drive = drive
-        self.command_pub.publish(cmd)
+        self.command_pub.publish(cmd)          # the critical path first; the reference after
         demand = getattr(self.switcher.active, 'last_demand_m', None)
         if demand is not None:
-            ref = JointState()
+            ref = self._ref_msg
             ref.header.stamp = stamp
             d = np.atleast_1d(np.asarray(demand, dtype=float))
             # per-actuator demands, or the modal controllers' average-position demand (§4.3.1)
-            ref.name = self.names if d.size == len(self.names) else ['average_position']
+            names = self.names if d.size == len(self.names) else ['average_position']
+            if names is not self._ref_names:
+                ref.name = self._ref_names = names
             ref.position = d.tolist()
             self.reference_pub.publish(ref)
 

@@ -20,6 +20,7 @@ dead controller never stalls a lock-step simulator.  All rules live in
 """
 from __future__ import annotations
 
+import array
 import sys
 import threading
 import time
@@ -118,6 +119,7 @@ class HwNode(LifecycleNode):
         # Created here (Jazzy convention); they only act while configured/active.
         self.state_pub = self.create_publisher(HwState, ns.TOPIC_HW_STATE, qos)
         self.command_pub = self.create_publisher(DaqCommand, ns.TOPIC_DAQ_COMMAND, qos)
+        self._command_msg = DaqCommand()
         self.diag_pub = self.create_publisher(DiagnosticArray, TOPIC_DIAGNOSTICS, 10)
         self.imu_pub = self.create_publisher(Imu, TOPIC_IMU, 10)
         self.encoder_pub = self.create_publisher(JointState, TOPIC_ENCODERS, qos)
@@ -333,11 +335,11 @@ class HwNode(LifecycleNode):
         self._publish_diagnostics(stamp, k)
 
     def _publish_command(self, k: int, volts: np.ndarray) -> None:
-        cmd = DaqCommand()
+        cmd = self._command_msg          # reused: publish serialises at the call
         cmd.header.stamp = self.pending_stamp if self.pending_stamp is not None else \
             ns.stamp_from_ns(int(k * self.robot.control_period_s * 1e9))
         cmd.period_index = k
-        cmd.analog_out_v = volts.tolist()
+        cmd.analog_out_v = array.array('d', np.ascontiguousarray(volts, dtype=np.float64).tobytes())
         self.command_pub.publish(cmd)
 
     def _poll(self) -> None:
