@@ -39,6 +39,7 @@ is always closed with its ``metadata.yaml``.
 from __future__ import annotations
 
 import importlib
+import os
 import re
 import signal
 import struct
@@ -345,12 +346,33 @@ class RecorderNode(Node):
             raise error
 
 
+def use_batch_scheduling() -> bool:
+    """Put this process under ``SCHED_BATCH`` (Linux); True if that worked.
+
+    Called before ``rclpy.init`` so that the Fast DDS threads, created later,
+    inherit it.  ``SCHED_BATCH`` keeps the normal CFS share (nice 0: the
+    recorder is never starved, so it keeps up with the 1 kHz graph), but a
+    waking batch thread does not preempt the running one.  The recorder's
+    receive threads wake about 8 times per 1 ms period; under the default
+    policy each wake-up could preempt the simulator, hw or controller on the
+    lock-step path of the 2 shared cores.  Measured with ``./bbh bench``'s
+    graph, 4 alternating pairs at load 4-5.5: CPU per period of all four
+    processes 1630-1776 -> 1365-1565 us (recorder 286-348 -> 210-266 us).
+    """
+    try:
+        os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
+    except (AttributeError, OSError):      # not Linux, or not permitted: keep the default
+        return False
+    return True
+
+
 def main(args: list[str] | None = None) -> None:
     """Entry point of ``recorder_node``."""
     try:
         require_localhost_discovery()
     except LoopbackRequiredError as exc:
         fatal(str(exc))
+    use_batch_scheduling()
     # rclpy's own handlers would raise KeyboardInterrupt at any bytecode, possibly in the
     # middle of a write; ours only set a flag that the spin loop checks.
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
