@@ -7,6 +7,11 @@ node stands in for ``ros2 bag record``.  Every listed topic is subscribed with
 
 Each message is stamped with the node clock at reception (``/clock`` time when
 ``use_sim_time`` is true; 0 for messages that arrive before the first clock).
+With ``use_sim_time`` and ``/clock`` among the recorded topics, that time is
+read from the recorded ``/clock`` messages themselves (sec and nanosec from
+the CDR bytes) instead of from rclpy's own ``/clock`` subscription, which is
+then dropped: the same stamps, one reader and one Python callback less per
+1 ms period (the simulator publishes ``/clock`` to one reader instead of two).
 
 Parameters (node section ``bbh_recorder``):
 
@@ -17,6 +22,8 @@ Parameters (node section ``bbh_recorder``):
 ``qos_depth``           int    reliable keep-last depth per subscription, default 1000
 ``flush_interval_s``    float  wall time between hand-overs to the OS [s], default 0.01;
                                bounds what a kill -9 loses
+``batch_interval_s``    float  wall time the spin loop sleeps between batches [s],
+                               default 0.005; 0 = wake for every message
 
 Readiness: the node publishes ``diagnostic_msgs/DiagnosticStatus`` on
 ``/bbh/recorder/status`` (transient local), one ``KeyValue`` per recorded
@@ -32,8 +39,10 @@ is always closed with its ``metadata.yaml``.
 from __future__ import annotations
 
 import importlib
+import os
 import re
 import signal
+import struct
 import time
 from types import FrameType
 from typing import Any, Callable
@@ -42,6 +51,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
@@ -57,6 +67,21 @@ DRAIN_MAX_S = 5.0       # never drain longer than this [s]
 SPIN_TIMEOUT_S = 0.02       # idle wake-up: bounds signal latency and the idle flush delay
 STATUS_POLL_S = 0.05        # wall time between checks of the matched publisher counts
 _TYPE_RE = re.compile(r'^[A-Za-z][A-Za-z0-9_]*/msg/[A-Za-z][A-Za-z0-9_]*$')
+CLOCK_TOPIC = '/clock'
+CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
+_CLOCK_LE = struct.Struct('<iI')      # builtin_interfaces/Time: int32 sec, uint32 nanosec
+_CLOCK_BE = struct.Struct('>iI')
+
+
+def clock_ns_from_cdr(raw: bytes) -> int:
+    """Time [ns] of a serialised ``rosgraph_msgs/msg/Clock``.
+
+    ``raw`` is the CDR payload as rclpy hands it to a raw subscription: a
+    4-byte encapsulation header (byte 1 odd = little-endian), then the
+    ``clock`` field's int32 ``sec`` and uint32 ``nanosec``.
+    """
+    sec, nanosec = (_CLOCK_LE if raw[1] & 1 else _CLOCK_BE).unpack_from(raw, 4)
+    return sec * 1_000_000_000 + nanosec
 
 RECORDER_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('topics', 'str[]', 'topics to record, each "topic_name:pkg/msg/Type", e.g. '
@@ -71,6 +96,11 @@ RECORDER_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('flush_interval_s', 'float',
               'wall time between hand-overs of buffered data to the OS [s]; a kill -9 '
               'loses at most about this much', default=0.01, minimum=0.0),
+    ParamSpec('batch_interval_s', 'float',
+              'wall time the spin loop sleeps between batches of messages [s]: DDS queues '
+              'what arrives meanwhile (reliable, qos_depth deep) and the batch is written in '
+              'one go, instead of the executor thread waking for each message; 0 = wake for '
+              'every message', default=0.005, minimum=0.0, maximum=0.1),
 )
 
 
@@ -123,7 +153,17 @@ class RecorderNode(Node):
             classes.append(_message_class(msgtype, f'topics[{i}]'))
 
         self._stop_requested = False
+        self._batch_interval_s = values['batch_interval_s']
         self._unclocked = 0             # messages stamped before the first /clock
+        # sim time from the recorded /clock (module docstring); else the node clock
+        self._clock_topic: str | None = None
+        self._sim_time_ns = 0
+        clock_resolved = self.resolve_topic_name(CLOCK_TOPIC)
+        if self.get_parameter('use_sim_time').value and any(
+                self.resolve_topic_name(t) == clock_resolved and ty == CLOCK_TYPE
+                for t, ty in pairs):
+            self._clock_topic = clock_resolved
+            self.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, False)])
         self._clock = self.get_clock()
         self._writer = SegmentedBagWriter(
             values['output_dir'], storage_id=values['storage_id'],
@@ -188,18 +228,34 @@ class RecorderNode(Node):
         of their own.)
         """
         ns = self._clock.now().nanoseconds
-        if ns == 0 and not self._unclocked:
-            self.get_logger().info('no /clock processed yet: stamping 0 until it arrives')
         if ns == 0:
-            self._unclocked += 1
+            self._note_unclocked()
         return ns
+
+    def _note_unclocked(self) -> None:
+        if not self._unclocked:
+            self.get_logger().info('no /clock processed yet: stamping 0 until it arrives')
+        self._unclocked += 1
 
     def _make_callback(self, topic: str) -> Callable[[bytes], None]:
         write = self._writer.write
-        stamp = self._stamp_ns
+        if self._clock_topic is None:
+            stamp = self._stamp_ns
 
-        def on_message(raw: bytes) -> None:
-            write(topic, stamp(), raw)
+            def on_message(raw: bytes) -> None:
+                write(topic, stamp(), raw)
+        elif topic == self._clock_topic:
+            def on_message(raw: bytes) -> None:
+                t_ns = self._sim_time_ns = clock_ns_from_cdr(raw)
+                if t_ns == 0:
+                    self._note_unclocked()
+                write(topic, t_ns, raw)
+        else:
+            def on_message(raw: bytes) -> None:
+                t_ns = self._sim_time_ns
+                if t_ns == 0:
+                    self._note_unclocked()
+                write(topic, t_ns, raw)
         return on_message
 
     @property
@@ -222,9 +278,14 @@ class RecorderNode(Node):
         """
         executor = make_executor()
         executor.add_node(self)
+        batch_s = self._batch_interval_s
         try:
             while rclpy.ok() and not self._stop_requested:
-                executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+                if batch_s > 0.0:
+                    time.sleep(batch_s)
+                    self._take_batch(executor)
+                else:
+                    executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
                 self._writer.flush_if_due()
                 self.publish_status_if_changed()
             # drain: write what DDS delivers after the stop request, until it goes quiet
@@ -239,6 +300,30 @@ class RecorderNode(Node):
         finally:
             executor.remove_node(self)
             executor.shutdown()
+
+    def _take_batch(self, executor, max_events: int = 10_000) -> None:
+        """Run every queued callback without blocking (``spin_once(0)`` until two in a row
+        write nothing, or ``max_events``).
+
+        The recorder is off the lock-step path, so it need not wake for each of
+        the ~8 messages per 1 ms period: every wake-up is a context switch
+        (futex) on the 2 shared cores.  Sleeping ``batch_interval_s`` between
+        batches leaves the messages in the DDS reader queues (reliable,
+        ``qos_depth`` deep) and takes them in arrival order, so stamps and
+        the written order are those of a per-message loop.
+        """
+        spin_once = executor.spin_once
+        writer = self._writer
+        idle = 0
+        for _ in range(max_events):
+            count = writer.message_count
+            spin_once(timeout_sec=0.0)
+            if writer.message_count == count:
+                idle += 1
+                if idle >= 2:
+                    return
+            else:
+                idle = 0
 
     def destroy_node(self) -> None:
         """Close the recording (last segment gets its metadata.yaml), then the node.
@@ -261,12 +346,33 @@ class RecorderNode(Node):
             raise error
 
 
+def use_batch_scheduling() -> bool:
+    """Put this process under ``SCHED_BATCH`` (Linux); True if that worked.
+
+    Called before ``rclpy.init`` so that the Fast DDS threads, created later,
+    inherit it.  ``SCHED_BATCH`` keeps the normal CFS share (nice 0: the
+    recorder is never starved, so it keeps up with the 1 kHz graph), but a
+    waking batch thread does not preempt the running one.  The recorder's
+    receive threads wake about 8 times per 1 ms period; under the default
+    policy each wake-up could preempt the simulator, hw or controller on the
+    lock-step path of the 2 shared cores.  Measured with ``./bbh bench``'s
+    graph, 4 alternating pairs at load 4-5.5: CPU per period of all four
+    processes 1630-1776 -> 1365-1565 us (recorder 286-348 -> 210-266 us).
+    """
+    try:
+        os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
+    except (AttributeError, OSError):      # not Linux, or not permitted: keep the default
+        return False
+    return True
+
+
 def main(args: list[str] | None = None) -> None:
     """Entry point of ``recorder_node``."""
     try:
         require_localhost_discovery()
     except LoopbackRequiredError as exc:
         fatal(str(exc))
+    use_batch_scheduling()
     # rclpy's own handlers would raise KeyboardInterrupt at any bytecode, possibly in the
     # middle of a write; ours only set a flag that the spin loop checks.
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
