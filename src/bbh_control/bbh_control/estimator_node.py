@@ -23,6 +23,9 @@ from bbh_tools import node_support as ns
 
 from .conversions import estimate_to_msg
 
+#: with use_imu, warn once when no IMU reading has arrived by this sim time [s]
+IMU_MISSING_WARN_S = 1.0
+
 NODE_SPECS = [
     ParamSpec('use_imu', 'bool', 'take the body pitch from HwState.imu (false: pitch 0, e.g. '
               'the vertical rig)', default=False),
@@ -45,6 +48,7 @@ class EstimatorNode(Node):
         self.dt_s = self.robot.control_period_s
         self.attitude = PitchFilter(est_values['estimator.attitude_time_constant_s'])
         self._imu_stamp: tuple[int, int] | None = None
+        self._imu_missing_warned = False
         self._joint_names: list[str] | None = None
         self._pos_idx: list[int] = []
         self._heel_idx: list[int] = []
@@ -68,6 +72,11 @@ class EstimatorNode(Node):
                 q, w = imu.orientation, imu.angular_velocity
                 self.attitude.add_reading(st.sec + 1e-9 * st.nanosec, (q.x, q.y, q.z, q.w),
                                           (w.x, w.y, w.z))
+        elif not self._imu_missing_warned and t_s >= IMU_MISSING_WARN_S:
+            self._imu_missing_warned = True
+            self.get_logger().warning(
+                f'use_imu is true but no HwState has carried an IMU reading by {t_s:.3f} s: '
+                'pitch held at 0 (bbh_hw imu_backend none? sensors.imu_rate_hz 0?)')
         return self.attitude.pitch_at(t_s)
 
     def _index_joints(self, names: list[str]) -> None:

@@ -656,6 +656,13 @@ class RobotParams:
                 bulk_modulus_pa=v['hydraulics.bulk_modulus_pa'], valve=valve,
                 accumulator=acc if v[f'actuators.{n}.has_accumulator'] else None,
                 mount=mount))
+        imu_hz, dt = v['sensors.imu_rate_hz'], v['timing.control_period_s']
+        if imu_hz > 0.0:
+            periods = 1.0 / (imu_hz * dt)
+            if imu_hz * dt > 1.0 + 1e-9 or abs(periods - round(periods)) > 1e-6 * periods:
+                raise ParamsError('sensors.imu_rate_hz', f'{imu_hz!r} Hz: the IMU streams once '
+                                  f'every whole number of {dt!r} s control periods '
+                                  f'(1/(n·dt), e.g. {1.0 / (4 * dt):g} Hz)')
         travel = actuators[0].travel_limit_m
         if not robot_rig and abs(v['rig.initial_position_m']) > travel:
             raise ParamsError('rig.initial_position_m', f'outside the +/-{travel} m travel')

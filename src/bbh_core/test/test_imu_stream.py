@@ -111,3 +111,14 @@ def test_pitch_filter_rejects_bad_samples_naming_them():
         f.add_reading(0.05, level.orientation_xyzw, level.angular_velocity_rad_s)
     with pytest.raises(ValueError, match='-1'):
         PitchFilter(-1.0)
+
+
+@pytest.mark.parametrize('rate_hz', [300.0, 2000.0])
+def test_imu_rate_must_be_a_whole_number_of_periods(bbh2_values, rate_hz):
+    from bbh_core.params import ParamsError, RobotParams
+    v = dict(bbh2_values)
+    v['sensors.imu_rate_hz'] = rate_hz
+    with pytest.raises(ParamsError, match=rf'sensors.imu_rate_hz.*{rate_hz!r}.*250 Hz'):
+        RobotParams.from_values(v)
+    v['sensors.imu_rate_hz'] = 500.0
+    assert RobotParams.from_values(v).sensors.imu_rate_hz == 500.0
