@@ -143,10 +143,14 @@ class Probe:
 
     def call_trigger(self, service: str, timeout_s: float = 30.0):
         from std_srvs.srv import Trigger
-        client = self.node.create_client(Trigger, service)
+        return self.call(Trigger, service, Trigger.Request(), timeout_s)
+
+    def call(self, srv_type, service: str, request, timeout_s: float = 30.0):
+        """Call ``service`` of type ``srv_type`` with ``request``; returns the response."""
+        client = self.node.create_client(srv_type, service)
         if not client.wait_for_service(timeout_sec=timeout_s):
             raise AssertionError(f'service {service} not available')
-        future = client.call_async(Trigger.Request())
+        future = client.call_async(request)
         deadline = time.monotonic() + timeout_s
         while not future.done():
             if time.monotonic() > deadline:

@@ -73,18 +73,13 @@ def test_imu_reaches_the_estimator_in_lock_step(landing):
 
 def test_graph_and_in_process_chain_agree(landing):
     """bbh_core.hopper_loop.HopperLoop on the scenario's files: the same touchdown estimate."""
-    from bbh_core.hopper_loop import HopperLoop
-    from bbh_core.params import RobotParams, is_robot_key
+    from bbh_tools.scenario_runner import in_process_loop
     sc, runs = landing
     vx0 = 0.24
-    sim = sc.node_values('bbh_sim', vx0)
-    robot = RobotParams.from_values({k: v for k, v in sim.items() if is_robot_key(k)})
-    ctrl = sc.node_values('bbh_controller', vx0)
-    est = sc.node_values('bbh_estimator', vx0)
-    loop = HopperLoop(robot, ctrl, est, sc.node_values('bbh_hw', vx0), ctrl['controller'],
-                      use_imu=est['use_imu'])
+    loop = in_process_loop(sc, vx0)
+    assert loop.use_imu
     velocity = {}
-    for _ in range(int(round(sc.duration_s / robot.control_period_s))):
+    for _ in range(int(round(sc.duration_s / loop.dt_s))):
         loop.step()
         for e in loop.last_estimate.events:
             if e.kind == 'lift_off':

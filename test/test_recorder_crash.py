@@ -1,17 +1,30 @@
-"""A recording survives kill -9 of the recorder: >= 95% of what was published is recovered."""
+"""A recording survives kill -9 of the recorder: >= 95% of what was published is recovered.
+
+The recorder runs behind the lock-step chain by however much CPU it gets
+(SCHED_BATCH, 5 ms batches), and what DDS still holds for it when it is
+killed is lost with it, whatever the writer does.  So the run pauses at
+1.5 s of sim time and gives the recorder ``DRAIN_S`` to catch up, then
+streams again: the kill comes ``STREAMING_PERIODS`` after the resume, in
+the middle of writing an open segment, with a backlog bounded by those
+periods rather than by how loaded the machine is.
+"""
 import signal
+import time
 
 import numpy as np
 
 from conftest import BBH1, DOMAIN_KILL, INSTALL
 from hw_harness import Probe, wait_for_log
 
-KILL_PERIOD = 1500     # kill at 1.5 s of sim time, whatever the machine's speed
+PAUSE_PERIOD = 1500         # pause at 1.5 s of sim time, whatever the machine's speed
+DRAIN_S = 2.0               # wall time the paused graph gives the recorder to catch up [s]
+STREAMING_PERIODS = 40      # kill this many periods after the resume (< 5 % of the run so far)
 
 
 def test_kill_recorder_mid_run_recovers_95_percent(tmp_path):
     from bbh_tools.bag import read_recording, recover
     from bbh_tools.graph import Graph, topics_parameter
+    from std_srvs.srv import SetBool
     overlay = tmp_path / 'overlay.yaml'
     overlay.write_text('bbh_sim:\n  ros__parameters:\n    duration_s: 4.0\n')
     bag = tmp_path / 'bag'
@@ -28,7 +41,13 @@ def test_kill_recorder_mid_run_recovers_95_percent(tmp_path):
                                 '"/bbh/control/valve_command=2"]'})
             wait_for_log(graph, 'sim', 'graph connected')
             # kill the recorder well into the run, judged on sim time (the period index)
-            seen = probe.wait_for_command(lambda m: m.period_index >= KILL_PERIOD, timeout_s=600)
+            probe.wait_for_command(lambda m: m.period_index >= PAUSE_PERIOD, timeout_s=600)
+            assert probe.call(SetBool, '/bbh_sim/pause', SetBool.Request(data=True)).success
+            time.sleep(DRAIN_S)
+            paused_at = probe.latest_command.period_index
+            assert probe.call(SetBool, '/bbh_sim/pause', SetBool.Request(data=False)).success
+            seen = probe.wait_for_command(
+                lambda m: m.period_index >= paused_at + STREAMING_PERIODS, timeout_s=600)
             graph.kill('recorder', signal.SIGKILL)
             assert graph.wait('sim', 600) == 0           # the simulator keeps running
     finally:
@@ -37,9 +56,12 @@ def test_kill_recorder_mid_run_recovers_95_percent(tmp_path):
     report = recover(bag)
     data = read_recording(bag, topics=['/bbh/daq/sample'])
     k = np.array([m.period_index for _, m in data['/bbh/daq/sample']])
-    assert len(k) > 0.9 * KILL_PERIOD, sim_log[-2000:]
+    assert len(k) > 0.9 * PAUSE_PERIOD, sim_log[-2000:]
     # samples 0..seen.period_index were published before the kill (the command for a period
     # follows its sample), and so was everything up to the last recovered period
     published_before = max(int(k.max()) + 1, int(seen.period_index) + 1)
     assert len(np.unique(k)) >= 0.95 * published_before
+    # what the recorder had taken and flushed while paused survives the kill whole
+    missing = sorted(set(range(int(paused_at) + 1)) - set(k.tolist()))
+    assert not missing, f'{len(missing)} periods before the pause lost, first {missing[:5]}'
     assert report is not None

@@ -165,22 +165,13 @@ def hopping_loop(root: pathlib.Path, scenario: str = HOPPING_SCENARIO):
     config/controllers_bbh2.yaml (the scenario stands for 2 s first, which
     the planar robot does not survive), so it hops from the first touchdown.
     """
-    from bbh_core.hopper_loop import HopperLoop
-    from bbh_core.params import RobotParams, is_robot_key
     from bbh_tools import scenarios
-    sc = scenarios.load(root, scenario)
-    sim = sc.node_values('bbh_sim')
-    values = {k: v for k, v in sim.items() if is_robot_key(k)}
-    values['robot.rig'] = 'planar'
-    values['ground.friction_coefficient'] = 0.8
-    robot = RobotParams.from_values(values)
-    ctrl = sc.node_values('bbh_controller')
-    ctrl['self_excited.engage_s'] = 0.0
-    ctrl['self_excited.bias_window_s'] = 0.0
-    est = sc.node_values('bbh_estimator')
-    return HopperLoop(robot, ctrl, est, sc.node_values('bbh_hw'), ctrl['controller'],
-                      settle_s=float(sim.get('settle_s', 0.0)),
-                      use_imu=bool(est.get('use_imu', False)))
+    from bbh_tools.scenario_runner import in_process_loop
+    return in_process_loop(scenarios.load(root, scenario),
+                           robot_changes={'robot.rig': 'planar',
+                                          'ground.friction_coefficient': 0.8},
+                           controller_changes={'self_excited.engage_s': 0.0,
+                                               'self_excited.bias_window_s': 0.0})
 
 
 def bench_hopping(root: pathlib.Path, duration_s: float,

@@ -1,10 +1,11 @@
 """``./bbh demo`` and ``./bbh run SCENARIO``: run a scenario, record it, analyse it.
 
 Scenarios are the files ``config/scenarios/<name>.yaml`` (format in
-:mod:`bbh_tools.scenarios`).  A ``graph`` scenario runs the ROS node graph as
-separate processes, once per sweep value, each recorded as rosbag2; an
-``in_process`` scenario (the fine lift-off threshold sweep) steps the same
-core objects without ROS.  Output goes to ``runs/<name>-<UTC time>/``: per
+:mod:`bbh_tools.scenarios`).  A scenario runs the ROS node graph as separate
+processes, once per sweep value, each recorded as rosbag2.  ``--in-process``
+steps the same core objects without ROS instead (hopping and lift-off
+threshold scenarios: :class:`bbh_core.hopper_loop.HopperLoop`), a fast sweep
+with the same analysis and no recording.  Output goes to ``runs/<name>-<UTC time>/``: per
 run a ``bag/`` (with the params used) and ``logs/``, the plot, and
 ``metrics.json``.  ``--json`` prints the metrics as one JSON object on stdout;
 the readable summary goes to stderr.  ``./bbh demo`` runs ``bbh2_self_excited``.
@@ -26,6 +27,8 @@ from .graph import GraphError, run_graph
 
 ROOT = pathlib.Path(os.environ.get('BBH_ROOT', pathlib.Path.cwd()))
 DEMO = 'bbh2_self_excited'
+#: Analyses ``--in-process`` can run (on the ``estimator_chain`` graph's HopperLoop).
+IN_PROCESS_ANALYSES = ('hopping', 'lift_off_threshold')
 
 
 def _say(msg: str) -> None:
@@ -70,28 +73,51 @@ def _references(sc: scenarios.Scenario, run: dict) -> dict:
     return out
 
 
-def run_hopping_graph(sc: scenarios.Scenario, run_dir: pathlib.Path, domain: int,
-                      storage: str) -> dict:
+def run_hopping(sc: scenarios.Scenario, run_dir: pathlib.Path, domain: int, storage: str,
+                in_process: bool = False, workers: int = 2,
+                install: pathlib.Path | None = None) -> dict:
+    """Every sweep point of a ``hopping`` or ``lift_off_threshold`` scenario, analysed.
+
+    Through the ROS graph (one recording per point), or with ``in_process``
+    through :func:`in_process_series` (the same core objects, no ROS, no bag;
+    ``workers`` points at a time).  Both feed the same analysis
+    (:func:`~.scenario_analysis.hopping_metrics`).  ``install``: the colcon
+    install tree of the nodes (default ``ROOT/install``).
+    """
     from .scenario_analysis import hopping_metrics, hopping_series, plot_spring_displacement
     runs, series = [], []
-    for value in sc.points():
+    if in_process:
+        _say(f'{sc.name}: {len(sc.points())} in-process runs of {sc.duration_s:g} s of sim '
+             f'time ({workers} workers, no ROS, no recording)')
+        all_series = hopping_runs_in_process(sc, workers)
+    for i, value in enumerate(sc.points()):
         label = _label(sc, value)
-        _say(f'{sc.name} {label}: {sc.duration_s:g} s of sim time through the ROS graph '
-             f'(domain {domain})')
-        bag = run_graph_point(sc, value, run_dir / label, domain, storage)
-        s = hopping_series(bag)
-        m = hopping_metrics(s, sc.analysis_start_s)
-        run = {'value': value, 'label': label, 'bag': str(bag), **m}
+        run: dict[str, Any] = {'value': value, 'label': label}
+        if in_process:
+            s = all_series[i]
+        else:
+            _say(f'{sc.name} {label}: {sc.duration_s:g} s of sim time through the ROS graph '
+                 f'(domain {domain})')
+            bag = run_graph_point(sc, value, run_dir / label, domain, storage, install)
+            run['bag'] = str(bag)
+            s = hopping_series(bag)
+        run.update(hopping_metrics(s, sc.analysis_start_s))
         run['reference'] = _references(sc, run)
         runs.append(run)
         series.append((label, s))
-    plot = run_dir / f'{sc.name}.png'
-    plot_spring_displacement(series, plot, sc.description,
-                             window_s=(sc.analysis_start_s - 1.0, sc.duration_s))
-    out = {'scenario': sc.name, 'description': sc.description, 'runner': 'graph',
-           'run_dir': str(run_dir), 'plot': str(plot), 'sweep_parameter': sc.sweep_parameter,
+    out = {'scenario': sc.name, 'description': sc.description,
+           'runner': 'in_process' if in_process else 'graph', 'analysis': sc.analysis,
+           'run_dir': str(run_dir), 'sweep_parameter': sc.sweep_parameter,
            'analysis_start_s': sc.analysis_start_s, 'runs': runs}
-    if sc.sweep_parameter:
+    plot = run_dir / f'{sc.name}.png'
+    if sc.analysis == 'lift_off_threshold':
+        out.update(threshold_metrics(runs))
+        _plot_threshold(out, plot)
+    else:
+        plot_spring_displacement(series, plot, sc.description,
+                                 window_s=(sc.analysis_start_s - 1.0, sc.duration_s))
+    out['plot'] = str(plot)
+    if sc.sweep_parameter and sc.analysis == 'hopping':
         vals = [r['value'] for r in runs]
         out['trends'] = {
             'amplitude_rises': _trend(vals, [r['spring_displacement_amplitude_m']
@@ -129,50 +155,72 @@ def run_landing_graph(sc: scenarios.Scenario, run_dir: pathlib.Path, domain: int
 
 # --------------------------------------------------------------------------- in-process runs
 
-def _in_process_point(args) -> dict:
-    sc_name, root, value = args
-    from bbh_core.analysis.hopping import analyse_hopping
-    from bbh_core.experiments import parse_schedule, run_switched
+def in_process_loop(sc: scenarios.Scenario, value: Any = None, robot_changes=None,
+                    controller_changes=None):
+    """The :class:`~bbh_core.hopper_loop.HopperLoop` of ``sc``'s estimator-chain graph.
+
+    The objects the graph's nodes build from the same flat parameters (params
+    files + overlay + sweep ``value``), stepped in one process without ROS.
+    ``robot_changes`` / ``controller_changes``: flat keys overriding those
+    values (``./bbh bench`` puts the robot on the planar rig this way).
+    """
+    from bbh_core.hopper_loop import HopperLoop
     from bbh_core.params import RobotParams, is_robot_key
-
-    from .scenario_analysis import MIN_CYCLE_AMPLITUDE_M
-    sc = scenarios.load(root, sc_name)
+    if sc.graph != 'estimator_chain':
+        raise scenarios.ScenarioError(f'{sc.name}: graph {sc.graph!r} has no in-process loop '
+                                      '(only estimator_chain scenarios have one)')
     sim = sc.node_values('bbh_sim', value)
-    robot = RobotParams.from_values({k: v for k, v in sim.items() if is_robot_key(k)})
+    robot_values = {k: v for k, v in sim.items() if is_robot_key(k)}
+    robot_values.update(robot_changes or {})
     ctrl = sc.node_values('bbh_controller', value)
-    schedule = parse_schedule(ctrl.get('switch_schedule', []))
-    tr = run_switched(robot, ctrl, ctrl['controller'], schedule,
-                      sc.duration_s, float(ctrl.get('velocity_cutoff_hz', 50.0)),
-                      settle_s=float(sim.get('settle_s', 0.0)))
-    keep = tr.time_s >= sc.analysis_start_s - 1e-9
-    m = analyse_hopping(tr.time_s[keep], tr.spring_extension_m[keep], settle_s=0.0,
-                        min_amplitude_m=MIN_CYCLE_AMPLITUDE_M).to_dict()
-    return {'value': value, 'label': _label(sc, value), **m}
+    ctrl.update(controller_changes or {})
+    est = sc.node_values('bbh_estimator', value)
+    from bbh_core.experiments import parse_schedule
+    return HopperLoop(RobotParams.from_values(robot_values), ctrl, est,
+                      sc.node_values('bbh_hw', value), ctrl['controller'],
+                      parse_schedule(ctrl.get('switch_schedule', [])),
+                      settle_s=float(sim.get('settle_s', 0.0)),
+                      use_imu=bool(est.get('use_imu', False)))
 
 
-def run_in_process(sc: scenarios.Scenario, run_dir: pathlib.Path, workers: int) -> dict:
+def in_process_series(sc: scenarios.Scenario, value: Any = None):
+    """:class:`~.scenario_analysis.HoppingSeries` of one in-process run of ``sc`` at ``value``:
+    the estimator's l_s and the plant's spring extension and contacts, as a bag of the graph
+    gives them (:func:`~.scenario_analysis.hopping_series`)."""
+    from .scenario_analysis import HoppingSeries
+    tr = in_process_loop(sc, value).run(sc.duration_s)
+    return HoppingSeries(tr.time_s.copy(), tr.estimated_spring_m.copy(),
+                         tr.spring_extension_m.copy(), tr.in_contact.copy())
+
+
+def _in_process_job(args):
+    return in_process_series(*args)
+
+
+def hopping_runs_in_process(sc: scenarios.Scenario, workers: int) -> list:
+    """:func:`in_process_series` of every sweep point, ``workers`` processes at a time."""
+    jobs = [(sc, v) for v in sc.points()]
+    if workers > 1 and len(jobs) > 1:
+        with concurrent.futures.ProcessPoolExecutor(min(workers, len(jobs))) as pool:
+            return list(pool.map(_in_process_job, jobs))
+    return [_in_process_job(j) for j in jobs]
+
+
+def threshold_metrics(runs: list[dict]) -> dict:
+    """Lift-off thresholds of a saturation sweep (lift-off in half the cycles,
+    :func:`bbh_core.experiments.lift_off_threshold`) from the estimator's and the
+    simulator's l_s, beside the describing-function S_t of eqs 5-36..5-38."""
     from bbh_core.analysis import describing_function as dfa
     from bbh_core.experiments import lift_off_threshold
-    _say(f'{sc.name}: {len(sc.points())} in-process runs of {sc.duration_s:g} s '
-         f'({workers} workers)')
-    jobs = [(sc.name, ROOT, v) for v in sc.points()]
-    if workers > 1:
-        with concurrent.futures.ProcessPoolExecutor(workers) as pool:
-            runs = list(pool.map(_in_process_point, jobs))
-    else:
-        runs = [_in_process_point(j) for j in jobs]
     vals = [r['value'] for r in runs]
-    threshold = lift_off_threshold(vals, [r['lift_off_fraction'] for r in runs])
-    df = dfa.lift_off_threshold()
-    out = {'scenario': sc.name, 'description': sc.description, 'runner': 'in_process',
-           'run_dir': str(run_dir), 'sweep_parameter': sc.sweep_parameter,
-           'analysis_start_s': sc.analysis_start_s, 'runs': runs,
-           'lift_off_threshold': threshold if math.isfinite(threshold) else None,
-           'describing_function_threshold': df.saturation_threshold}
-    plot = run_dir / f'{sc.name}.png'
-    _plot_threshold(out, plot)
-    out['plot'] = str(plot)
-    return out
+
+    def finite(x):
+        return x if math.isfinite(x) else None
+    est = lift_off_threshold(vals, [r['lift_off_fraction'] for r in runs])
+    truth = lift_off_threshold(vals, [(r.get('truth') or {}).get('lift_off_fraction')
+                                      or 0.0 for r in runs])
+    return {'lift_off_threshold': finite(est), 'lift_off_threshold_truth': finite(truth),
+            'describing_function_threshold': dfa.lift_off_threshold().saturation_threshold}
 
 
 def _plot_threshold(out: dict, path: pathlib.Path) -> None:
@@ -251,8 +299,10 @@ def summary(out: dict) -> str:
                      f'hop frequency falls: {out["trends"]["frequency_falls"]}')
     if 'describing_function_threshold' in out:
         lines.append(f'  lift-off threshold (lift-off in half the cycles): full model '
-                     f'{_fmt(out["lift_off_threshold"], 1, 4)}, describing function '
-                     f'S_t = {out["describing_function_threshold"]:.4f} (eq 5-38)')
+                     f'{_fmt(out["lift_off_threshold"], 1, 4)} (estimator), '
+                     f'{_fmt(out["lift_off_threshold_truth"], 1, 4)} (simulator); '
+                     f'describing function S_t = {out["describing_function_threshold"]:.4f} '
+                     f'(eq 5-38)')
     lines.append(f'  plot: {out["plot"]}')
     return '\n'.join(lines)
 
@@ -264,6 +314,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--json', action='store_true', help='print the metrics as one JSON object')
     parser.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
     parser.add_argument('--out', type=pathlib.Path, help='run directory (default runs/...)')
+    parser.add_argument('--in-process', action='store_true',
+                        help='hopping and lift-off threshold scenarios: step the same core '
+                             'objects without ROS (HopperLoop; a fast sweep, no recording)')
     parser.add_argument('--workers', type=int, default=2, help='processes for in-process sweeps')
     args = parser.parse_args(argv)
     name = DEMO if args.scenario == 'demo' else args.scenario
@@ -271,6 +324,12 @@ def main(argv: list[str] | None = None) -> int:
         sc = scenarios.load(ROOT, name)
     except scenarios.ScenarioError as exc:
         _say(f'error: {exc}')
+        return 2
+    if args.in_process and (sc.analysis not in IN_PROCESS_ANALYSES
+                            or sc.graph != 'estimator_chain'):
+        _say(f'error: --in-process: scenario {name} (analysis {sc.analysis}, graph {sc.graph}) '
+             f'runs only through the ROS graph; --in-process takes the '
+             f'{" and ".join(IN_PROCESS_ANALYSES)} scenarios of the estimator_chain graph')
         return 2
     stamp = datetime.datetime.now(datetime.timezone.utc).strftime('%Y%m%dT%H%M%SZ')
     run_dir = args.out or ROOT / 'runs' / f'{name}-{stamp}'
@@ -284,10 +343,10 @@ def main(argv: list[str] | None = None) -> int:
             return analyse_cli.main(cli + (['--json'] if args.json else []))
         if sc.analysis == 'landing':
             out = run_landing_graph(sc, run_dir, domain, args.storage)
-        elif sc.runner == 'in_process':
-            out = run_in_process(sc, run_dir, max(1, args.workers))
         else:
-            out = run_hopping_graph(sc, run_dir, domain, args.storage)
+            out = run_hopping(sc, run_dir, domain, args.storage,
+                              in_process=args.in_process or sc.runner == 'in_process',
+                              workers=max(1, args.workers))
     except GraphError as exc:
         _say(f'error: {exc}')
         return 1

@@ -5,9 +5,9 @@ A scenario file is YAML with two sections::
     scenario:
       description: one line, with the thesis section it reproduces
       params: [config/bbh2.yaml, ...]      # ROS params files, in order (repo-relative)
-      runner: graph                         # graph (separate processes) | in_process
+      runner: graph                         # graph (separate processes) | in_process (as --in-process)
       graph: estimator_chain                # node set, see GRAPHS
-      analysis: hopping                     # bench | hopping | landing
+      analysis: hopping                     # bench | hopping | landing | lift_off_threshold
       analysis_start_s: 3.0                 # sim time the metrics start at [s]
       sweep:                                # optional: one run per value
         parameter: bbh_controller.self_excited.saturation_limit
@@ -51,7 +51,7 @@ GRAPHS = {
                          '/bbh/sim/body_truth=1')),
 }
 RUNNERS = ('graph', 'in_process')
-ANALYSES = ('bench', 'hopping', 'landing')
+ANALYSES = ('bench', 'hopping', 'landing', 'lift_off_threshold')
 
 
 class ScenarioError(ValueError):

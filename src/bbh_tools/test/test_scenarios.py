@@ -52,3 +52,35 @@ def test_bad_scenario_files_name_the_key(tmp_path, body, key):
         scenarios.load(tmp_path, 'bad')
     with pytest.raises(scenarios.ScenarioError, match='unknown scenario'):
         scenarios.load(tmp_path, 'missing')
+
+
+def test_in_process_threshold_sweep_brackets_the_lever_scaled_describing_function(tmp_path):
+    """``./bbh run bbh2_lift_off_threshold --in-process`` on two points, shortened: S = 0.003
+    stands on the 3 Hz bounce mode, S = 0.0075 hops every cycle; the describing-function
+    S_t (eq 5-38) over the leg lever 3.48 (README "Scenarios") lies between them."""
+    from bbh_tools.scenario_runner import run_hopping, summary
+    sc = scenarios.load(REPO, 'bbh2_lift_off_threshold')
+    sc.sweep_values = [0.003, 0.0075]
+    sc.overlay['bbh_sim']['ros__parameters']['duration_s'] = 10.0
+    sc.analysis_start_s = 6.0
+    out = run_hopping(sc, tmp_path, 0, 'mcap', in_process=True, workers=1)
+    low, high = out['runs']
+    assert out['runner'] == 'in_process' and 'bag' not in low
+    assert low['lift_off_fraction'] == 0.0 and high['lift_off_fraction'] == 1.0
+    assert low['hop_frequency_hz'] == pytest.approx(3.0, rel=0.05)
+    assert out['describing_function_threshold'] == pytest.approx(0.0133, abs=2e-4)
+    assert 0.003 < out['lift_off_threshold'] < 0.0075
+    assert 0.003 < out['describing_function_threshold'] / 3.48 < 0.0075
+    assert out['lift_off_threshold_truth'] == pytest.approx(out['lift_off_threshold'])
+    assert (tmp_path / 'bbh2_lift_off_threshold.png').is_file()
+    assert 'describing function S_t = 0.013' in summary(out)
+
+
+def test_in_process_refuses_graph_only_scenarios(capsys, monkeypatch):
+    from bbh_tools import scenario_runner
+    monkeypatch.setattr(scenario_runner, 'ROOT', REPO)
+    assert scenario_runner.main(['bbh1_bench', '--in-process']) == 2
+    err = capsys.readouterr().err
+    assert 'bbh1_bench' in err and 'runs only through the ROS graph' in err
+    with pytest.raises(scenarios.ScenarioError, match='no in-process loop'):
+        scenario_runner.in_process_loop(scenarios.load(REPO, 'bbh1_bench'))
