@@ -94,3 +94,28 @@ def test_graph_and_in_process_sweep_agree(graph_run, in_process_run):
     assert graph_run['lift_off_threshold'] == pytest.approx(in_process_run['lift_off_threshold'],
                                                              abs=1e-9)
 
+
+
+def test_analyse_reads_the_recording_again(graph_run, capsys, tmp_path):
+    """``./bbh analyse BAG --start-s 6``: the hopping metrics the runner reported, from the bag
+    alone, plus the estimator scored against the recorded ground truth."""
+    import json
+
+    from bbh_tools import analyse_cli
+    high = graph_run['runs'][1]
+    plot = tmp_path / 'hopping.png'
+    assert analyse_cli.main([high['bag'], '--start-s', str(START_S), '--json',
+                             '--plot', str(plot)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out['kind'] == 'hopping' and out['rig'] == 'vertical'
+    for key in ('hop_frequency_hz', 'spring_displacement_amplitude_m', 'lift_off_fraction',
+                'estimator_rms_error_m'):
+        assert out[key] == high[key], key
+    score = out['estimator_score']
+    assert score['spring_rms_error_m'] < 0.3e-3                             # issue 4
+    assert score['false_events'] == 0 and score['missed_events'] == 0
+    assert score['lift_offs'] >= 10 and score['worst_lift_off_error_s'] <= 5e-3
+    assert 'velocity_within_0.03' not in score['meets_targets']             # vertical rig
+    assert plot.is_file()
+    assert analyse_cli.main([high['bag'], '--start-s', '99', '--no-plot']) == 2
+    assert 'after the end of the recording' in capsys.readouterr().err

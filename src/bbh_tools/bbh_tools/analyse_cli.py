@@ -1,9 +1,24 @@
-"""``analyse``: BBH1 bench analysis of one recording (thesis §3.3, Figs 3.19-3.24).
+"""``analyse`` (``./bbh analyse``): analyse one recording again, offline.
 
 Usage::
 
     analyse BAG_OR_RECORDING [--json] [--plot OUT.png | --no-plot]
+            [--kind auto|bench|hopping] [--start-s T]
             [--source measured|truth] [--piston-area-m2 A]
+
+``--kind auto`` (default) picks ``hopping`` when the recording holds the
+estimator's ``/bbh/estimation/hopper_state`` (the BBH2 scenarios), else
+``bench``.
+
+**hopping** (thesis §5.2.3, Fig 5.16; issue 4's estimator validation): from
+``--start-s`` [s] of sim time on, hop frequency, spring-displacement
+amplitude and lift-off fraction from the estimator's l_s and, where the
+simulator's ``/bbh/sim/body_truth`` is recorded, from its spring extension,
+with the estimator scored against it (l_s RMS error, touchdown and lift-off
+timing, false and missed events, apex height, forward velocity at
+touchdown); the plot is l_s against time (Fig 5.16 style).
+
+**bench** (BBH1 bench, thesis §3.3, Figs 3.19-3.24):
 
 Reads ``/bbh/control/reference`` (demand) and either ``/bbh/hw/state``
 (``--source measured``: what the DAQ saw, ADC-quantised) or
@@ -36,6 +51,9 @@ from bbh_core.analysis import bench
 from bbh_core.params import ParamsError, ParamsFileError, RobotParams, load_robot
 
 REFERENCE_TOPIC = '/bbh/control/reference'
+HOPPER_TOPIC = '/bbh/estimation/hopper_state'
+BODY_TRUTH_TOPIC = '/bbh/sim/body_truth'
+HOPPING_PLOT_FILE_NAME = 'hopping.png'
 STATE_TOPIC = '/bbh/hw/state'
 TRUTH_TOPIC = '/bbh/sim/plant_state'
 PARAMS_FILE_NAME = 'params.yaml'
@@ -161,9 +179,16 @@ def _positive_float(text: str) -> float:
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog='analyse',
-        description='BBH1 bench analysis: tracking error, friction stalls (F_c ~ dP A_p) '
-                    'and the error-time integral (thesis sec 3.3, Paper 1 eq 16).')
+        description='Analyse a recording: BBH2 hopping (hop frequency, l_s amplitude, lift-off '
+                    'fraction, estimator against ground truth; thesis sec 5.2.3) or the BBH1 '
+                    'bench (tracking error, friction stalls F_c ~ dP A_p and the error-time '
+                    'integral; thesis sec 3.3, Paper 1 eq 16).')
     p.add_argument('recording', help='bag directory/file, or the recording directory holding it')
+    p.add_argument('--kind', choices=('auto', 'bench', 'hopping'), default='auto',
+                   help=f'auto (default): hopping if {HOPPER_TOPIC} is recorded, else bench')
+    p.add_argument('--start-s', type=float, default=0.0,
+                   help='hopping: metrics from this sim time on [s] (default 0; the scenarios '
+                        'use their analysis_start_s, e.g. 8 s for bbh2_self_excited)')
     p.add_argument('--json', action='store_true', help='print one JSON object instead of text')
     plot = p.add_mutually_exclusive_group()
     plot.add_argument('--plot', metavar='OUT.png', help='plot path (default: '
@@ -185,6 +210,123 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _has_topic(bag, path: pathlib.Path, topic: str) -> bool:
+    try:
+        bag.read_recording(str(path), topics=[topic], recover_crashed=True)
+    except bag.TopicNotFoundError:
+        return False
+    except bag.BagError as exc:
+        raise AnalyseError(f'cannot read {str(path)!r}: {exc}') from None
+    return True
+
+
+def _score_dict(score) -> dict[str, Any]:
+    """JSON-ready summary of a :class:`bbh_core.analysis.estimation.EstimatorScore`."""
+    def worst(a):
+        return float(np.max(np.abs(a))) if len(a) else None
+    return {'spring_rms_error_m': float(score.spring_rms_error_m),
+            'spring_max_error_m': float(score.spring_max_error_m),
+            'touchdowns': int(len(score.touchdown_errors_s)),
+            'worst_touchdown_error_s': worst(score.touchdown_errors_s),
+            'lift_offs': int(len(score.lift_off_errors_s)),
+            'worst_lift_off_error_s': worst(score.lift_off_errors_s),
+            'false_events': int(score.false_events), 'missed_events': int(score.missed_events),
+            'worst_apex_relative_error': worst(score.apex_relative_errors),
+            'worst_touchdown_velocity_error_m_s': worst(score.touchdown_velocity_errors_m_s),
+            'meets_targets': {k: bool(v) for k, v in score.meets_targets().items()}}
+
+
+def _run_hopping(args: argparse.Namespace, path: pathlib.Path,
+                 recording_dir: pathlib.Path) -> int:
+    """Hopping metrics of one recording (module docstring); prints text or one JSON object."""
+    from bbh_tools.scenario_analysis import (estimator_score, hopping_metrics, hopping_series,
+                                             plot_spring_displacement)
+    if not math.isfinite(args.start_s) or args.start_s < 0.0:
+        raise AnalyseError(f'--start-s must be finite and >= 0, got {args.start_s}')
+    bag = _bag_module()
+    try:
+        series = hopping_series(path)
+        has_truth = _has_topic(bag, path, BODY_TRUTH_TOPIC)
+    except bag.BagError as exc:
+        raise AnalyseError(f'cannot read {str(path)!r}: {exc}') from None
+    if series.time_s[-1] < args.start_s:
+        raise AnalyseError(f'--start-s {args.start_s:g} s is after the end of the recording '
+                           f'({series.time_s[-1]:.3f} s)')
+    metrics = hopping_metrics(series, args.start_s)
+    score = None
+    rig = None
+    if has_truth:
+        com = (0.0, 0.0)
+        params_path = _find_params(path)
+        if params_path is not None:
+            try:
+                robot = load_robot(params_path)
+            except (ParamsError, ParamsFileError) as exc:
+                raise AnalyseError(f'{params_path}: {exc}') from None
+            rig = robot.rig.kind
+            if robot.mechanism is not None:
+                cx, cy = robot.mechanism.bodies[0].com_m
+                com = (float(cx), float(cy))
+        score = _score_dict(estimator_score(path, args.start_s, com))
+        if rig != 'planar':
+            # issue 4 scores the forward velocity on the planar rig only: elsewhere the body
+            # cannot move forward while the feet may slide, and no-slip (§5.3.2) does not hold
+            score['worst_touchdown_velocity_error_m_s'] = None
+            score['meets_targets'].pop('velocity_within_0.03', None)
+            score['velocity_not_scored'] = f'rig {rig or "unknown (no params.yaml)"}, not planar'
+
+    plot_path = None
+    if not args.no_plot:
+        plot_path = pathlib.Path(args.plot) if args.plot else \
+            recording_dir / HOPPING_PLOT_FILE_NAME
+        try:
+            plot_spring_displacement([(path.name, series)], plot_path,
+                                     f'{path}: spring displacement l_s',
+                                     window_s=(args.start_s, float(series.time_s[-1])))
+        except OSError as exc:
+            raise AnalyseError(f'cannot write plot {str(plot_path)!r}: {exc}') from None
+    out = {'kind': 'hopping', 'bag': str(path), 'rig': rig, 'start_s': args.start_s,
+           'end_s': float(series.time_s[-1]), **metrics, 'estimator_score': score,
+           'plot': str(plot_path) if plot_path is not None else None}
+    if args.json:
+        print(json.dumps(out, indent=2, allow_nan=False))
+        return 0
+
+    def fmt(x, scale=1.0, digits=2):
+        return '-' if x is None else f'{x * scale:.{digits}f}'
+    truth = metrics.get('truth') or {}
+    lines = [f'recording: {path}',
+             f'window: {args.start_s:g} s to {series.time_s[-1]:.3f} s of sim time '
+             f'({metrics["periods"]} periods)',
+             f'{"":24} {"estimator":>10} {"simulator":>10}',
+             f'{"hop frequency [Hz]":24} {fmt(metrics["hop_frequency_hz"]):>10} '
+             f'{fmt(truth.get("hop_frequency_hz")):>10}',
+             f'{"l_s amplitude [mm]":24} {fmt(metrics["spring_displacement_amplitude_m"], 1e3):>10} '
+             f'{fmt(truth.get("spring_displacement_amplitude_m"), 1e3):>10}',
+             f'{"lift-off fraction":24} {fmt(metrics["lift_off_fraction"]):>10} '
+             f'{fmt(truth.get("lift_off_fraction")):>10}']
+    if score is not None:
+        ms = lambda x: fmt(x, 1e3, 1)  # noqa: E731
+        lines += [
+            'estimator against the simulator (issue 4 targets):',
+            f'  l_s RMS error {fmt(score["spring_rms_error_m"], 1e3, 3)} mm (< 0.3 mm)',
+            f'  {score["touchdowns"]} touchdowns, worst {ms(score["worst_touchdown_error_s"])} ms; '
+            f'{score["lift_offs"]} lift-offs, worst {ms(score["worst_lift_off_error_s"])} ms '
+            f'(within 5 ms); false {score["false_events"]}, missed {score["missed_events"]}',
+            f'  apex height worst {fmt(score["worst_apex_relative_error"], 100, 1)} % (10 %); '
+            + (f'forward velocity at touchdown worst '
+               f'{fmt(score["worst_touchdown_velocity_error_m_s"], 1, 3)} m/s (0.03 m/s)'
+               if 'velocity_not_scored' not in score else
+               f'forward velocity not scored ({score["velocity_not_scored"]})'),
+            '  targets met: ' + ', '.join(f'{k} {v}' for k, v in score['meets_targets'].items())]
+    else:
+        lines.append(f'no {BODY_TRUTH_TOPIC} in the recording: estimator not scored')
+    if plot_path is not None:
+        lines.append(f'plot: {plot_path}')
+    print('\n'.join(lines))
+    return 0
+
+
 def _run(args: argparse.Namespace) -> int:
     path = pathlib.Path(args.recording)
     if not path.exists():
@@ -192,6 +334,11 @@ def _run(args: argparse.Namespace) -> int:
     recording_dir = path if path.is_dir() else path.parent
 
     bag = _bag_module()
+    kind = args.kind
+    if kind == 'auto':
+        kind = 'hopping' if _has_topic(bag, path, HOPPER_TOPIC) else 'bench'
+    if kind == 'hopping':
+        return _run_hopping(args, path, recording_dir)
     state_topic = STATE_TOPIC if args.source == 'measured' else TRUTH_TOPIC
     try:
         data = bag.read_recording(str(path), topics=[REFERENCE_TOPIC, state_topic],

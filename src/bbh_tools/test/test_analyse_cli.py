@@ -126,6 +126,7 @@ class FakeBag:
         self.calls: list = []
         self.module = types.ModuleType('bbh_tools.bag')
         self.module.BagError = type('BagError', (Exception,), {})
+        self.module.TopicNotFoundError = type('TopicNotFoundError', (self.module.BagError,), {})
         self.module.read_recording = self.read_recording
 
     def read_recording(self, path, topics=None, recover_crashed=True):
@@ -134,6 +135,9 @@ class FakeBag:
             raise self.module.BagError(self.error)
         if topics is None:
             return dict(self.data)
+        missing = set(topics) - set(self.data)
+        if missing:          # as bbh_tools.bag.read_recording
+            raise self.module.TopicNotFoundError(f'{path!r} has no topic {sorted(missing)}')
         return {k: v for k, v in self.data.items() if k in topics}
 
 
@@ -180,7 +184,7 @@ def test_json_reports_one_stall_with_friction_and_writes_default_plot(rec, data,
     assert result['theory']['error_time_integral_m_s'] == pytest.approx(8.76e-5, rel=0.02)
     assert result['plot'] == str(rec / 'bench.png')
     assert (rec / 'bench.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
-    path, topics, recover = fake.calls[0]
+    path, topics, recover = fake.calls[-1]          # [0]: the auto-detect probe for hopping
     assert path == str(rec) and recover is True
     assert set(topics) == {'/bbh/control/reference', '/bbh/hw/state'}
 
@@ -203,7 +207,7 @@ def test_truth_source_uses_plant_state(rec, data, install, capsys, tmp_path):
     assert result['source'] == 'truth'
     assert result['stalls'][0]['friction_estimate_n'] == pytest.approx(80.0, rel=0.02)
     assert plot.is_file() and not (rec / 'bench.png').exists()
-    assert '/bbh/sim/plant_state' in fake.calls[0][1]
+    assert '/bbh/sim/plant_state' in fake.calls[-1][1]
 
 
 def test_reference_at_a_lower_rate_is_held(rec, install, capsys):
