@@ -27,8 +27,7 @@ from .graph import GraphError, run_graph
 
 ROOT = pathlib.Path(os.environ.get('BBH_ROOT', pathlib.Path.cwd()))
 DEMO = 'bbh2_self_excited'
-#: Analyses ``--in-process`` can run (on the ``estimator_chain`` graph's HopperLoop).
-IN_PROCESS_ANALYSES = ('hopping', 'lift_off_threshold')
+IN_PROCESS_ANALYSES = scenarios.IN_PROCESS_ANALYSES
 
 
 def _say(msg: str) -> None:

@@ -52,6 +52,8 @@ GRAPHS = {
 }
 RUNNERS = ('graph', 'in_process')
 ANALYSES = ('bench', 'hopping', 'landing', 'lift_off_threshold')
+#: Analyses the in-process runner (HopperLoop of the estimator_chain graph) can feed.
+IN_PROCESS_ANALYSES = ('hopping', 'lift_off_threshold')
 
 
 class ScenarioError(ValueError):
@@ -163,6 +165,11 @@ def load(root: pathlib.Path, name: str) -> Scenario:
                                 ('analysis', analysis, ANALYSES)):
         if value not in choices:
             raise ScenarioError(f'{path}: scenario.{key} = {value!r}; choose one of {choices}')
+    if runner == 'in_process' and (analysis not in IN_PROCESS_ANALYSES
+                                   or graph != 'estimator_chain'):
+        raise ScenarioError(f'{path}: scenario.runner = in_process needs graph estimator_chain '
+                            f'and analysis {" or ".join(IN_PROCESS_ANALYSES)}, got graph '
+                            f'{graph!r}, analysis {analysis!r}')
     start = float(_require(s, 'analysis_start_s', (int, float), path, 0.0))
     overlay = doc.get('overlay') or {}
     if not isinstance(overlay, dict):

@@ -42,6 +42,8 @@ def test_sweep_value_reaches_the_node_and_nothing_else_changes():
      '  sweep: {parameter: bbh_controller.x, values: []}\n', 'scenario.sweep'),
     ('scenario:\n  description: x\n  params: [config/bbh2.yaml]\n  analysis: hopping\n'
      '  colour: red\n', 'colour'),
+    ('scenario:\n  description: x\n  params: [config/bbh2.yaml]\n  analysis: landing\n'
+     '  runner: in_process\n  graph: estimator_chain\n', 'scenario.runner'),
 ])
 def test_bad_scenario_files_name_the_key(tmp_path, body, key):
     (tmp_path / 'config' / 'scenarios').mkdir(parents=True)
