@@ -29,6 +29,7 @@ from bbh_core.params import ParamSpec, ParamsError, validate
 from bbh_msgs.msg import HopperState, HwState, ValveCommand
 from bbh_msgs.srv import SwitchController
 from bbh_tools import node_support as ns
+from bbh_tools import wire
 
 from .conversions import estimate_from_msg
 
@@ -74,9 +75,10 @@ class ControllerNode(Node):
         self._joint_names: list[str] | None = None      # HwState joint order, cached
         self._pos_idx: list[int] = []
         self.faults = 0
-        # Built once, refilled each period (publish serialises at the call): the constant
-        # fields (names) are not set again, and no Header/Time objects are made per period.
-        self._cmd_msg = ValveCommand(names=self.names)
+        # The command goes as raw CDR (bbh_tools.wire), HwState is read raw: rclpy's
+        # conversions of these messages cost more than the controller.  The reference is
+        # built once and refilled each period.
+        self._cmd_encoder = wire.ValveCommandEncoder(self.names)
         self._ref_msg = JointState()
         self._ref_names: list[str] | None = None
         qos = ns.lockstep_qos()
@@ -84,39 +86,59 @@ class ControllerNode(Node):
         self.reference_pub = self.create_publisher(JointState, ns.TOPIC_REFERENCE, qos)
         if values['input'] == 'hw_state':
             self.state_sub = self.create_subscription(HwState, ns.TOPIC_HW_STATE,
-                                                      self._on_hw_state, qos)
+                                                      self._on_hw_state, qos, raw=True)
         else:
+            self.hopper_codec: wire.HopperStateCodec | None = None   # from the first message
             self.state_sub = self.create_subscription(HopperState, ns.TOPIC_HOPPER_STATE,
-                                                      self._on_hopper_state, qos)
+                                                      self._on_hopper_state, qos, raw=True)
         self.switch_srv = self.create_service(SwitchController, ns.SERVICE_SWITCH_CONTROLLER,
                                               self._on_switch)
         self.get_logger().info(f'controller {initial} on {self.names} from {values["input"]}; '
                                f'switchable: {", ".join(self.switcher.names)}')
 
-    def _on_hw_state(self, msg: HwState) -> None:
+    def _on_hw_state(self, raw: bytes) -> None:
         try:
-            names = list(msg.joints.name)
+            msg = wire.decode_hw_state(raw)
+        except wire.WireError as exc:
+            # no period index to answer: bbh_hw's watchdog puts the valves to null
+            self.faults += 1
+            self.get_logger().error(f'{exc}; not answered ({self.faults} faults)')
+            return
+        try:
+            names = msg.joint_names
             if names != self._joint_names:
                 missing = [n for n in self.names if n not in names]
                 if missing:
                     raise ValueError(f'HwState joints {names} lack the actuators {missing}')
                 self._pos_idx = [names.index(n) for n in self.names]
                 self._joint_names = names
-            pos = msg.joints.position
-            state = self.builder.build([pos[i] for i in self._pos_idx],
-                                       [p.fluid_pressure for p in msg.pressures])
+            pos = msg.joint_position
+            state = self.builder.build([pos[i] for i in self._pos_idx], msg.pressure_pa)
         except ValueError as exc:
-            self._answer(msg.header.stamp, msg.period_index, None, exc)
+            self._answer(msg.stamp, msg.period_index, None, exc)
             return
-        self._answer(msg.header.stamp, msg.period_index, state)
+        self._answer(msg.stamp, msg.period_index, state)
 
-    def _on_hopper_state(self, msg: HopperState) -> None:
+    def _on_hopper_state(self, raw: bytes) -> None:
+        try:
+            if self.hopper_codec is None:
+                msg = wire.decode_hopper_state(raw)
+                self.hopper_codec = wire.HopperStateCodec(msg.actuator_names, msg.leg_names)
+            else:
+                msg = self.hopper_codec.decode(raw)
+        except wire.WireError as exc:
+            self.faults += 1
+            self.get_logger().error(f'{exc}; not answered ({self.faults} faults)')
+            return
         t_s = msg.period_index * self.dt_s
         state = control_input_from_estimate(estimate_from_msg(msg, t_s))
-        self._answer(msg.header.stamp, msg.period_index, state)
+        self._answer(msg.stamp, msg.period_index, state)
 
-    def _answer(self, stamp, period_index: int, state, error=None) -> None:
-        """Publish exactly one command for this period: the drive, or null on any error."""
+    def _answer(self, stamp: tuple[int, int], period_index: int, state, error=None) -> None:
+        """Publish exactly one command for this period: the drive, or null on any error.
+
+        ``stamp``: (sec, nanosec) of the state answered.
+        """
         drive = self.null_drive
         while self.schedule and period_index * self.dt_s >= self.schedule[0][0] - 1e-12:
             _, name = self.schedule.pop(0)
@@ -125,21 +147,21 @@ class ControllerNode(Node):
         if error is None:
             try:
                 drive = self.switcher.update(state, period_index * self.dt_s).tolist()
+                if len(drive) != len(self.names):
+                    raise ValueError(f'{len(drive)} drives for the valves {self.names}')
             except ValueError as exc:
                 error = exc
         if error is not None:
+            drive = self.null_drive
             self.faults += 1
             self.get_logger().error(f'period {period_index}: {error}; null drive sent '
                                     f'({self.faults} faults)')
-        cmd = self._cmd_msg
-        cmd.header.stamp = stamp
-        cmd.period_index = period_index
-        cmd.drive = drive
-        self.command_pub.publish(cmd)          # the critical path first; the reference after
+        # the critical path first; the reference after
+        self.command_pub.publish(self._cmd_encoder.encode(stamp, period_index, drive))
         demand = getattr(self.switcher.active, 'last_demand_m', None)
         if demand is not None:
             ref = self._ref_msg
-            ref.header.stamp = stamp
+            ref.header.stamp.sec, ref.header.stamp.nanosec = stamp
             d = np.atleast_1d(np.asarray(demand, dtype=float))
             # per-actuator demands, or the modal controllers' average-position demand (§4.3.1)
             names = self.names if d.size == len(self.names) else ['average_position']

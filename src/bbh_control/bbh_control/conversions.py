@@ -8,6 +8,7 @@ import numpy as np
 from bbh_core.estimation import HopEvent, HopperEstimate
 from bbh_msgs.msg import HopEvent as HopEventMsg
 from bbh_msgs.msg import HopperState
+from bbh_tools import wire
 
 _EVENT_FIELDS = ('flight_time_s', 'apex_height_m', 'touchdown_time_s', 'stance_duration_s',
                  'touchdown_velocity_m_s')
@@ -51,8 +52,26 @@ def estimate_to_msg(est: HopperEstimate, period_index: int, stamp, actuator_name
     return m
 
 
+def estimate_to_raw(codec: wire.HopperStateCodec, est: HopperEstimate, period_index: int,
+                    stamp: tuple[int, int]) -> bytes:
+    """HopperState of one estimate as raw CDR (the estimator node's 1 kHz path)."""
+    return codec.encode(
+        stamp, period_index,
+        (est.piston_position_m.tolist(), est.piston_velocity_m_s.tolist(),
+         est.piston_pressure_pa.tolist(), est.actuator_force_n.tolist()),
+        (est.spring_displacement_m.tolist(), est.spring_velocity_m_s.tolist(),
+         [bool(s) for s in est.stance], est.foot_position_m[:, 0].tolist(),
+         est.foot_position_m[:, 1].tolist()),
+        [float(getattr(est, f)) for f in wire.HOPPER_SCALARS], int(est.hop_count),
+        [float(getattr(est, f)) for f in _LAST_FIELDS], est.events)
+
+
 def estimate_from_msg(m: HopperState, time_s: float) -> HopperEstimate:
-    """HopperEstimate carried by a HopperState message (for controllers)."""
+    """HopperEstimate carried by a HopperState message (for controllers).
+
+    ``m``: the message, or the :class:`bbh_tools.wire.HopperStateData` of a raw
+    one (same field names).
+    """
     events = tuple(HopEvent(e.kind, e.leg, e.time_s, e.detected_time_s,
                             **{f: getattr(e, f) for f in _EVENT_FIELDS}) for e in m.events)
     return HopperEstimate(

@@ -20,8 +20,9 @@ from bbh_core.estimation import HopperEstimator, PitchFilter, estimator_specs
 from bbh_core.params import ParamSpec, ParamsError, validate
 from bbh_msgs.msg import HopperState, HwState
 from bbh_tools import node_support as ns
+from bbh_tools import wire
 
-from .conversions import estimate_to_msg
+from .conversions import estimate_to_raw
 
 #: with use_imu, warn once when no IMU reading has arrived by this sim time [s]
 IMU_MISSING_WARN_S = 1.0
@@ -30,6 +31,8 @@ NODE_SPECS = [
     ParamSpec('use_imu', 'bool', 'take the body pitch from HwState.imu (false: pitch 0, e.g. '
               'the vertical rig)', default=False),
 ]
+
+
 
 
 class EstimatorNode(Node):
@@ -53,25 +56,26 @@ class EstimatorNode(Node):
         self._pos_idx: list[int] = []
         self._heel_idx: list[int] = []
         self.errors = 0
+        self.codec = wire.HopperStateCodec(self.names, self.leg_names)     # raw CDR out
         qos = ns.lockstep_qos()
         self.state_pub = self.create_publisher(HopperState, ns.TOPIC_HOPPER_STATE, qos)
-        self.state_sub = self.create_subscription(HwState, ns.TOPIC_HW_STATE, self._on_state, qos)
+        # HwState in and HopperState out as raw CDR (bbh_tools.wire): rclpy's conversions
+        # of them cost about as much as the estimator
+        self.state_sub = self.create_subscription(HwState, ns.TOPIC_HW_STATE, self._on_state, qos,
+                                                  raw=True)
         imu = 'HwState.imu' if self.values['use_imu'] else 'off'
         self.get_logger().info(f'{self.estimator.leg_kind} legs {self.leg_names}, imu {imu}')
 
-    def _pitch_rad(self, msg: HwState, t_s: float) -> float:
+    def _pitch_rad(self, msg: wire.HwStateData, t_s: float) -> float:
         """Body pitch at t_s from the IMU reading in ``msg`` (0 without use_imu or a reading)."""
         if not self.values['use_imu']:
             return 0.0
-        if msg.imu:
-            imu = msg.imu[0]
-            st = imu.header.stamp
-            stamp = (st.sec, st.nanosec)
-            if stamp != self._imu_stamp:
-                self._imu_stamp = stamp
-                q, w = imu.orientation, imu.angular_velocity
-                self.attitude.add_reading(st.sec + 1e-9 * st.nanosec, (q.x, q.y, q.z, q.w),
-                                          (w.x, w.y, w.z))
+        imu = msg.imu
+        if imu is not None:
+            if imu.stamp != self._imu_stamp:
+                self._imu_stamp = imu.stamp
+                self.attitude.add_reading(imu.stamp[0] + 1e-9 * imu.stamp[1],
+                                          imu.orientation_xyzw, imu.angular_velocity_rad_s)
         elif not self._imu_missing_warned and t_s >= IMU_MISSING_WARN_S:
             self._imu_missing_warned = True
             self.get_logger().warning(
@@ -90,16 +94,21 @@ class EstimatorNode(Node):
         self._heel_idx = [names.index(n) for n in heel]
         self._joint_names = names
 
-    def _on_state(self, msg: HwState) -> None:
+    def _on_state(self, raw: bytes) -> None:
         try:
-            names = list(msg.joints.name)
+            msg = wire.decode_hw_state(raw)
+        except wire.WireError as exc:
+            self.errors += 1
+            self.get_logger().error(f'{exc} ({self.errors} errors)')
+            return
+        try:
+            names = msg.joint_names
             if names != self._joint_names:
                 self._index_joints(names)
-            pos = msg.joints.position
+            pos = msg.joint_position
             t_s = msg.period_index * self.dt_s
             est = self.estimator.update(
-                t_s, [pos[i] for i in self._pos_idx],
-                [p.fluid_pressure for p in msg.pressures],
+                t_s, [pos[i] for i in self._pos_idx], msg.pressure_pa,
                 [pos[i] for i in self._heel_idx] if self._heel_idx else None,
                 self._pitch_rad(msg, t_s))
         except ValueError as exc:
@@ -108,8 +117,7 @@ class EstimatorNode(Node):
             self.errors += 1
             self.get_logger().error(f'period {msg.period_index}: {exc} ({self.errors} errors)')
             return
-        self.state_pub.publish(estimate_to_msg(est, msg.period_index, msg.header.stamp,
-                                               self.names, self.leg_names))
+        self.state_pub.publish(estimate_to_raw(self.codec, est, msg.period_index, msg.stamp))
         for ev in est.events:
             self.get_logger().debug(f'{ev.kind} leg {ev.leg} at {ev.time_s:.4f} s')
 

@@ -37,3 +37,45 @@ def test_round_trip_keeps_every_field():
             assert math.isnan(b)
         else:
             assert a == b, f
+
+
+def test_raw_round_trip_keeps_every_field():
+    """estimate -> raw CDR (estimator node) -> HopperStateData -> estimate (controller node)."""
+    from rclpy.serialization import deserialize_message
+
+    from bbh_control.conversions import estimate_to_raw
+    from bbh_msgs.msg import HopperState
+    from bbh_tools import wire
+    ev = (HopEvent('lift_off', 1, 0.61, 0.612, touchdown_time_s=0.45, stance_duration_s=0.16,
+                   touchdown_velocity_m_s=0.24),)
+    est = HopperEstimate(
+        time_s=0.7, piston_position_m=np.array([0.001, -0.002, 0.003]),
+        piston_velocity_m_s=np.array([0.01, 0.02, 0.03]),
+        piston_pressure_pa=np.array([6e6, 7e6, 8e6]), actuator_force_n=np.array([1., 2., 3.]),
+        spring_displacement_m=np.array([0.004, 0.005]), spring_velocity_m_s=np.array([0.1, 0.2]),
+        average_position_m=-0.0005, roll_position_m=0.003, average_velocity_m_s=0.015,
+        roll_velocity_m_s=-0.01, stance=np.array([False, True]),
+        foot_position_m=np.array([[0.01, -0.47], [0.02, -0.46]]),
+        virtual_leg_length_m=0.465, virtual_leg_angle_rad=0.03, body_pitch_rad=0.01,
+        hop_count=3, last_touchdown_s=0.5, last_lift_off_s=0.61, last_stance_duration_s=0.16,
+        last_flight_time_s=math.nan, last_apex_height_m=0.0177,
+        last_touchdown_velocity_m_s=0.24, events=ev)
+    codec = wire.HopperStateCodec(['l', 'r', 'hip'], ['l', 'r'])
+    raw = estimate_to_raw(codec, est, 700, (0, 700_000_000))
+    msg = deserialize_message(raw, HopperState)          # what a recorder or rclpy reader sees
+    assert msg.period_index == 700 and list(msg.stance) == [False, True]
+    for back in (estimate_from_msg(codec.decode(raw), 0.7), estimate_from_msg(msg, 0.7)):
+        for f in HopperEstimate.__dataclass_fields__:
+            a, b = getattr(est, f), getattr(back, f)
+            if f == 'events':
+                assert len(a) == len(b)
+                for x, y in zip(a, b):
+                    for g in x.__dataclass_fields__:
+                        u, v = getattr(x, g), getattr(y, g)
+                        assert (math.isnan(u) and math.isnan(v)) if u != u else u == v, g
+            elif isinstance(a, np.ndarray):
+                np.testing.assert_array_equal(a, b)
+            elif isinstance(a, float) and math.isnan(a):
+                assert math.isnan(b)
+            else:
+                assert a == b, f

@@ -61,6 +61,7 @@ class SafetyCounters:
     writer_faults: int = 0
     refused_while_latched: int = 0
     late_commands: int = 0
+    malformed_commands: int = 0      # valve commands that could not be decoded (never applied)
     per_sensor: dict = field(default_factory=dict)
 
 

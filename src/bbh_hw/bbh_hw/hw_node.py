@@ -20,20 +20,20 @@ dead controller never stalls a lock-step simulator.  All rules live in
 """
 from __future__ import annotations
 
-import array
 import sys
 import threading
 import time
 
 import numpy as np
 import rclpy
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import FluidPressure, Imu, JointState
+from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger
 
 from bbh_core.hwio import HwIo, HwIoConfig
@@ -41,6 +41,7 @@ from bbh_core.params import ParamSpec, ParamsError, validate
 from bbh_core.safety import JitterStats, check_single_writer
 from bbh_msgs.msg import DaqCommand, DaqSample, HwState, ValveCommand
 from bbh_tools import node_support as ns
+from bbh_tools import wire
 
 NODE_SPECS = [
     ParamSpec('backend', 'str', 'DAQ backend: sim = bbh_sim DAQ-level topics, comedi = '
@@ -83,6 +84,20 @@ TOPIC_IMU = '/bbh/hw/imu'
 TOPIC_ENCODERS = '/bbh/hw/joint_encoders'
 
 
+
+def _time_msg(stamp: tuple[int, int]) -> Time:
+    """builtin_interfaces/Time of a (sec, nanosec) stamp."""
+    return Time(sec=stamp[0], nanosec=stamp[1])
+
+
+def _imu_data(msg: Imu) -> wire.ImuData:
+    """The sensor_msgs/Imu as carried in HwState.imu."""
+    q, w, a = msg.orientation, msg.angular_velocity, msg.linear_acceleration
+    return wire.ImuData((msg.header.stamp.sec, msg.header.stamp.nanosec), msg.header.frame_id,
+                        (q.x, q.y, q.z, q.w), tuple(msg.orientation_covariance),
+                        (w.x, w.y, w.z), tuple(msg.angular_velocity_covariance),
+                        (a.x, a.y, a.z), tuple(msg.linear_acceleration_covariance))
+
 class HwNode(LifecycleNode):
     """Calibration, safety and the command path between the DAQ and the controller."""
 
@@ -120,14 +135,18 @@ class HwNode(LifecycleNode):
         # Created here (Jazzy convention); they only act while configured/active.
         self.state_pub = self.create_publisher(HwState, ns.TOPIC_HW_STATE, qos)
         self.command_pub = self.create_publisher(DaqCommand, ns.TOPIC_DAQ_COMMAND, qos)
-        self._command_msg = DaqCommand()
+        # the lock-step topics go as raw CDR (bbh_tools.wire); rclpy's conversions cost more
+        self._command_encoder = wire.DaqCommandEncoder(self.robot.daq.analog_out_channels)
+        self._state_encoder: wire.HwStateEncoder | None = None     # on configure
+        self._imu_cache: tuple[Imu | None, wire.ImuData | None] = (None, None)
         self.diag_pub = self.create_publisher(DiagnosticArray, TOPIC_DIAGNOSTICS, 10)
         self.imu_pub = self.create_publisher(Imu, TOPIC_IMU, 10)
         self.encoder_pub = self.create_publisher(JointState, TOPIC_ENCODERS, qos)
         self.sample_sub = self.create_subscription(DaqSample, ns.TOPIC_DAQ_SAMPLE,
-                                                   self._on_sample, qos)
+                                                   self._on_sample, qos, raw=True)
         self.valve_sub = self.create_subscription(ValveCommand, ns.TOPIC_VALVE_COMMAND,
-                                                  self._on_valve_command, qos)
+                                                  self._on_valve_command, qos, raw=True)
+        self.malformed_samples = 0
         self.estop_srv = self.create_service(Trigger, '~/estop', self._on_estop)
         self.reset_srv = self.create_service(Trigger, '~/reset', self._on_reset)
         self.zero_srv = self.create_service(Trigger, '~/zero_encoders', self._on_zero)
@@ -170,6 +189,8 @@ class HwNode(LifecycleNode):
         except ValueError as exc:
             self.get_logger().error(f'configure failed: calibration invalid: {exc}')
             return TransitionCallbackReturn.FAILURE
+        self._state_encoder = wire.HwStateEncoder(
+            self.names + list(self.encoder_values['encoder_joint_names']), self.names)
         if v['backend'] == 'comedi':
             from bbh_core.comedi import DaqUnavailableError, open_comedi
             d = self.robot.daq
@@ -259,10 +280,17 @@ class HwNode(LifecycleNode):
             self._publish_command(self.pending_k, null)
 
     # ------------------------------------------------------------------ DAQ path (sim)
-    def _on_sample(self, msg: DaqSample) -> None:
+    def _on_sample(self, raw: bytes) -> None:
         if self.values['backend'] != 'sim' or self.io is None:
             return
-        k = int(msg.period_index)
+        try:
+            msg = wire.decode_daq_sample(raw)
+        except wire.WireError as exc:
+            # no sample, no state: the simulator's lock-step wait reports the gap
+            self.malformed_samples += 1
+            self.get_logger().error(f'{exc} ({self.malformed_samples} malformed samples)')
+            return
+        k = msg.period_index
         now = time.monotonic()
         if self.pending_k is not None and self.pending_k != k:
             self.jitter.add_overrun()
@@ -273,38 +301,47 @@ class HwNode(LifecycleNode):
             if self.last_sample_k >= 0 and k > self.last_sample_k + 1:
                 self.jitter.add_missed(k - self.last_sample_k - 1)
         self.last_sample_k = k
-        self.pending_k, self.pending_stamp = k, msg.header.stamp
+        self.pending_k, self.pending_stamp = k, msg.stamp
         self.pending_deadline = now + self.values['answer_timeout_s']
         measured = self.io.on_sample(k, msg.analog_in_v, msg.encoder_counts)
         # a repeated sample (the simulator's start-up handshake) must not feed its bytes twice
         if self.imu_decoder is not None and new_period and len(msg.imu_serial):
-            reading = self.imu_decoder.feed(msg.imu_serial.tobytes())
+            reading = self.imu_decoder.feed(msg.imu_serial)
             if reading is not None:
-                self.latest_imu = self._imu_msg(reading, msg.header.stamp)
+                self.latest_imu = self._imu_msg(reading, _time_msg(msg.stamp))
                 self.imu_pub.publish(self.latest_imu)
         if not self.active:
             self._answer()                       # inactive: valves at null, never stall
             return
         if k % self.values['writer_check_periods'] == 0:
             self._check_single_writer(k)
-        self._publish_state(msg.header.stamp, k, measured)
+        self._publish_state(msg.stamp, k, measured)
         if k // self.periods_per_diag != self.diag_block:     # 1 Hz sim time, gap-proof
             self.diag_block = k // self.periods_per_diag
-            self._publish_diagnostics(msg.header.stamp, k)
+            self._publish_diagnostics(msg.stamp, k)
         if self.io.safety.fault is not None:
             self._answer()                       # latched: null at once
         self._report_fault_change(k)
 
-    def _on_valve_command(self, msg: ValveCommand) -> None:
+    def _on_valve_command(self, raw: bytes) -> None:
         if self.io is None or not self.active:
             return
-        j = int(msg.period_index)
+        try:
+            msg = wire.decode_valve_command(raw)
+        except wire.WireError as exc:
+            # a command that cannot be read is a refused command: the watchdog ages on
+            self.io.safety.counters.malformed_commands += 1
+            if self.refused_log_budget > 0:
+                self.refused_log_budget -= 1
+                self.get_logger().error(f'command refused: {exc}')
+            return
+        j = msg.period_index
         if self.writer_fault_names:
             self.io.safety.counters.writer_faults += 1
             return
-        if list(msg.names) != self.names:
+        if msg.names != self.names:
             self.io.on_command(j, [float('nan')] * len(self.names))
-            reason = f'names {list(msg.names)} do not match the actuators {self.names}'
+            reason = f'names {msg.names} do not match the actuators {self.names}'
         else:
             reason = self.io.on_command(j, msg.drive)
         if reason is not None and self.refused_log_budget > 0:
@@ -338,16 +375,13 @@ class HwNode(LifecycleNode):
         if fault is not None:
             self.get_logger().error(f'period {k}: FAULT latched: {fault}')
         stamp = self.pending_stamp if self.pending_stamp is not None else \
-            ns.stamp_from_ns(int(k * self.robot.control_period_s * 1e9))
+            divmod(int(k * self.robot.control_period_s * 1e9), 1_000_000_000)
         self._publish_diagnostics(stamp, k)
 
     def _publish_command(self, k: int, volts: np.ndarray) -> None:
-        cmd = self._command_msg          # reused: publish serialises at the call
-        cmd.header.stamp = self.pending_stamp if self.pending_stamp is not None else \
-            ns.stamp_from_ns(int(k * self.robot.control_period_s * 1e9))
-        cmd.period_index = k
-        cmd.analog_out_v = array.array('d', np.ascontiguousarray(volts, dtype=np.float64).tobytes())
-        self.command_pub.publish(cmd)
+        stamp = self.pending_stamp if self.pending_stamp is not None else \
+            divmod(int(k * self.robot.control_period_s * 1e9), 1_000_000_000)
+        self.command_pub.publish(self._command_encoder.encode(stamp, k, volts.tolist()))
 
     def _poll(self) -> None:
         """Steady-clock check: answer a sample whose command did not arrive in time."""
@@ -357,29 +391,21 @@ class HwNode(LifecycleNode):
                 and self.io.safety.last_command_period is not None):
             self._answer()
 
-    def _publish_state(self, stamp, k: int, measured) -> None:
-        out = HwState()
-        out.header.stamp = stamp
-        out.period_index = k
-        out.joints.header.stamp = stamp
+    def _publish_state(self, stamp: tuple[int, int], k: int, measured) -> None:
+        """HwState of period k; ``stamp`` (sec, nanosec)."""
         # actuator positions, then the heel encoder angles (the estimator reads both by name)
         enc = self.encoder_values['encoder_joint_names']
-        out.joints.name = self.names + enc if enc else self.names
-        out.joints.position = measured.piston_position_m.tolist() + (
-            self.io.joint_angles_rad.tolist() if enc else [])
-        for name, p in zip(self.names, measured.piston_pressure_pa.tolist()):
-            fp = FluidPressure(fluid_pressure=p)
-            fp.header.stamp = stamp
-            fp.header.frame_id = name
-            out.pressures.append(fp)
-        out.fault = self.io.safety.fault or ''
         imu = self.latest_imu
-        if imu is not None:
-            out.imu = [imu]
-        self.state_pub.publish(out)
+        if imu is not self._imu_cache[0]:
+            self._imu_cache = (imu, None if imu is None else _imu_data(imu))
+        self.state_pub.publish(self._state_encoder.encode(
+            stamp, k, measured.piston_position_m.tolist() + (
+                self.io.joint_angles_rad.tolist() if enc else []),
+            measured.piston_pressure_pa.tolist(), self.io.safety.fault or '',
+            self._imu_cache[1]))
         if self.encoder_values['encoder_joint_names']:
             js = JointState()
-            js.header.stamp = stamp
+            js.header.stamp = _time_msg(stamp)
             js.name = list(self.encoder_values['encoder_joint_names'])
             js.position = self.io.joint_angles_rad.tolist()
             self.encoder_pub.publish(js)
@@ -396,7 +422,7 @@ class HwNode(LifecycleNode):
             self.io.safety.latch(k, f'DAQ read failed: {exc}')
             analog = counts = None
         now_ns = self.get_clock().now().nanoseconds
-        stamp = ns.stamp_from_ns(now_ns)
+        stamp = divmod(now_ns, 1_000_000_000)
         self.jitter.add_arrival(time.monotonic())
         self.last_sample_k = k
         if analog is not None:
@@ -513,6 +539,8 @@ class HwNode(LifecycleNode):
             'watchdog_trips': c.watchdog_trips,
             'writer_faults': c.writer_faults,
             'late_commands': c.late_commands,
+            'malformed_commands': c.malformed_commands,
+            'malformed_samples': self.malformed_samples,
             'command_publishers': ', '.join(self.writer_fault_names),
         }
         for key, n in c.per_sensor.items():
@@ -526,7 +554,7 @@ class HwNode(LifecycleNode):
         status.message = safety.fault or ('active' if self.active else 'inactive')
         status.values = [KeyValue(key=key, value=str(x)) for key, x in values.items()]
         arr = DiagnosticArray()
-        arr.header.stamp = stamp
+        arr.header.stamp = _time_msg(stamp)
         arr.status.append(status)
         if self.imu_decoder is not None:
             imu = DiagnosticStatus()

@@ -63,6 +63,7 @@ from bbh_core.params import ParamSpec, ParamsError, validate
 from bbh_core.plant import PlantDivergedError, make_plant
 from bbh_msgs.msg import BodyTruth, DaqCommand, DaqSample, PlantState
 from bbh_tools import node_support as ns
+from bbh_tools import wire
 
 NODE_SPECS = [
     ParamSpec('lock_step', 'bool', 'integrate period k only after its command arrived',
@@ -149,20 +150,23 @@ class SimNode(Node):
         self.dt_ns = int(round(dt * 1e9))
         self.n_periods = int(round(self.duration_s / dt))
         self.held_valve_volts = np.zeros(len(self.robot.actuators))
-        self.pending: dict[int, DaqCommand] = {}
+        self.pending: dict[int, wire.DaqCommandData] = {}
+        self.malformed_commands = 0
         self.missed_commands = 0
         self.paused = False
         self.reset_requested = False
         self.resets = 0
         self.timing = {'integrate_s': 0.0, 'publish_s': 0.0, 'truth_s': 0.0, 'wait_s': 0.0}
         self._wall_start = 0.0
-        self._cmd: DaqCommand | None = None     # command already received for period k
+        self._cmd: wire.DaqCommandData | None = None   # command already received for period k
         self.k = 0                              # next period to run
         self.periods_run = 0
 
         # Messages are built once and refilled each period (publish serialises at the call).
         self._clock_msg = Clock()
-        self._sample_msg = DaqSample()
+        # the chain's messages go as raw CDR (bbh_tools.wire): rclpy's conversions cost more
+        self._sample_encoder = wire.DaqSampleEncoder(self.robot.daq.analog_in_channels,
+                                                     self.robot.daq.encoder_channels)
         self._truth_msg = PlantState()
         self._truth_msg.actuator_names = list(self.robot.actuator_names)
         self._body_msg = BodyTruth()
@@ -174,7 +178,7 @@ class SimNode(Node):
         self.body_pub = self.create_publisher(BodyTruth, ns.TOPIC_BODY_TRUTH, qos)
         self.marker_pub = self.create_publisher(MarkerArray, ns.TOPIC_MARKERS, 10)
         self.command_sub = self.create_subscription(DaqCommand, ns.TOPIC_DAQ_COMMAND,
-                                                    self._on_command, qos)
+                                                    self._on_command, qos, raw=True)
         self._own_publishers = {ns.TOPIC_DAQ_SAMPLE: self.sample_pub, '/clock': self.clock_pub,
                                 ns.TOPIC_PLANT_STATE: self.truth_pub}
         self.recorder_status_sub = self.create_subscription(
@@ -189,8 +193,16 @@ class SimNode(Node):
             f'{dt * 1e3:g} ms, lock_step={self.lock_step}')
 
     # ------------------------------------------------------------------ callbacks
-    def _on_command(self, msg: DaqCommand) -> None:
-        self.pending[msg.period_index] = msg
+    def _on_command(self, raw: bytes) -> None:
+        try:
+            cmd = wire.decode_daq_command(raw)
+        except wire.WireError as exc:
+            # not applied: the last command stays held, as for a missed one
+            self.malformed_commands += 1
+            self.get_logger().error(f'{exc} ({self.malformed_commands} malformed commands '
+                                    'ignored)')
+            return
+        self.pending[cmd.period_index] = cmd
 
     def _on_recorder_status(self, msg: DiagnosticStatus) -> None:
         try:
@@ -279,7 +291,7 @@ class SimNode(Node):
         while time.monotonic() < settle_end:
             self.executor_.spin_once(timeout_sec=0.05)
 
-    def handshake(self) -> DaqCommand | None:
+    def handshake(self) -> wire.DaqCommandData | None:
         """Repeat period 0 until the chain answers once (DDS matching settles).
 
         :returns: the command of period 0, or None if ROS shut down.
@@ -305,15 +317,12 @@ class SimNode(Node):
         clock = self._clock_msg
         clock.clock.sec, clock.clock.nanosec = divmod(t_ns, 1_000_000_000)
         truth = self.plant.snapshot()
-        sample = self._sample_msg
-        sample.header.stamp = clock.clock
-        sample.period_index = k
-        sample.analog_in_v = _doubles(self.sensors.analog_inputs_v(truth.piston_position_m,
-                                                                   truth.piston_pressure_pa))
-        sample.encoder_counts = array.array('I', self.sensors.encoder_counts(truth).tobytes())
-        sample.imu_serial = array.array('B', self.imu.serial_bytes(k, truth.body_pose,
-                                                                   truth.body_velocity))
-        self.sample_pub.publish(sample)
+        self.sample_pub.publish(self._sample_encoder.encode(
+            (clock.clock.sec, clock.clock.nanosec), k,
+            self.sensors.analog_inputs_v(truth.piston_position_m,
+                                         truth.piston_pressure_pa).tolist(),
+            self.sensors.encoder_counts(truth).tolist(),
+            self.imu.serial_bytes(k, truth.body_pose, truth.body_velocity)))
         t1 = time.perf_counter()
         # Off the critical path: hw and the controller work on the sample meanwhile.
         self.clock_pub.publish(clock)
@@ -361,7 +370,7 @@ class SimNode(Node):
             out.markers.append(m)
         return out
 
-    def _await_command(self, k: int, timeout_s: float) -> DaqCommand | None:
+    def _await_command(self, k: int, timeout_s: float) -> wire.DaqCommandData | None:
         t0 = time.monotonic()
         deadline = t0 + timeout_s
         pending = self.pending
@@ -390,7 +399,7 @@ class SimNode(Node):
         self.k = 0
         self.get_logger().info(f'reset {self.resets}: plant at its initial state, sim time 0')
 
-    def step(self, k: int, cmd: DaqCommand | None) -> DaqCommand | None:
+    def step(self, k: int, cmd: wire.DaqCommandData | None) -> wire.DaqCommandData | None:
         """Period k: publish (unless k's sample is already out), get its command, integrate.
 
         ``cmd`` is the command already received for k (the handshake's period 0),
@@ -497,7 +506,7 @@ class SimNode(Node):
                 self.get_logger().warning(f'{topic}: not every reader acknowledged the last '
                                           f'messages within {ACK_TIMEOUT_S} s')
 
-    def _latest_command(self) -> DaqCommand | None:
+    def _latest_command(self) -> wire.DaqCommandData | None:
         self.executor_.spin_once(timeout_sec=0.0)
         if not self.pending:
             return None
