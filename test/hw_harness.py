@@ -113,7 +113,8 @@ class Probe:
             time.sleep(0.002)
 
     def act_as_controller(self, names, drive_of_period):
-        """Answer every HwState with a ValveCommand ``drive_of_period(k)`` for the same period."""
+        """Answer every HwState with a ValveCommand ``drive_of_period(k)`` for the same period
+        (bytes: published as they are, a raw CDR payload)."""
         from bbh_msgs.msg import HwState, ValveCommand
         from bbh_tools import node_support as ns
         qos = ns.lockstep_qos()
@@ -122,11 +123,15 @@ class Probe:
 
         def on_state(msg):
             self.last_state = msg
+            drive = drive_of_period(msg.period_index)
+            if isinstance(drive, bytes):             # a raw (e.g. malformed) payload
+                pub.publish(drive)
+                return
             cmd = ValveCommand()
             cmd.header.stamp = msg.header.stamp
             cmd.period_index = msg.period_index
             cmd.names = list(names)
-            cmd.drive = [float(d) for d in drive_of_period(msg.period_index)]
+            cmd.drive = [float(d) for d in drive]
             pub.publish(cmd)
         self._state_sub = self.node.create_subscription(HwState, ns.TOPIC_HW_STATE, on_state, qos)
 

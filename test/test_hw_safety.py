@@ -1,7 +1,8 @@
 """bbh_hw safety rules through the graph (sim + hw + recorder, the test as controller).
 
 One lock-step BBH1 bench run exercises, in order: a NaN command (refused,
-counted, null for that period only), the soft limit near the top of the
+counted, null for that period only), a malformed raw command (the same, counted
+as malformed), the soft limit near the top of the
 stroke, the e-stop service (null + latched), reset (commands pass again),
 and a stray second publisher on the valve command topic (refused, fault
 naming it, reset refused while it exists).  Checked from the rosbag2.
@@ -17,6 +18,9 @@ from hw_harness import Probe, diag_values, start_graph, wait_for_log
 DOMAIN = 111
 DURATION_S = 5.0
 NAN_PERIOD = 50
+MALFORMED_PERIOD = 70
+# a ValveCommand cut off inside its names: what a corrupted writer could send
+MALFORMED = b'\x00\x01\x00\x00' + bytes(12) + b'\x01\x00\x00\x00\x09\x00\x00\x00le'
 SOFT_EDGE_M = 0.040 - 0.002        # half stroke (Table 3.3: 80 mm) minus the 2 mm soft margin
 
 
@@ -26,6 +30,8 @@ PHASE = {'drive': 0.3}
 def drive_of_period(k):
     if k == NAN_PERIOD:
         return [math.nan]
+    if k == MALFORMED_PERIOD:
+        return MALFORMED
     if k < 100:
         return [0.15]              # just outside the valve dead band: slow extension
     return [PHASE['drive']]        # 0.3: into the top end stop, unless refused
@@ -75,7 +81,11 @@ def test_nan_soft_limit_estop_reset_and_second_publisher(tmp_path):
     # NaN: null for exactly that period, counted
     assert volts[NAN_PERIOD] == 0.0
     assert volts[NAN_PERIOD - 1] > 1.0 and volts[NAN_PERIOD + 1] > 1.0
-    assert int(diags[-1]['nan_commands']) == 1
+    # malformed CDR: the same null period, counted apart as well
+    assert volts[MALFORMED_PERIOD] == 0.0
+    assert volts[MALFORMED_PERIOD - 1] > 1.0 and volts[MALFORMED_PERIOD + 1] > 1.0
+    assert int(diags[-1]['malformed_commands']) == 1
+    assert int(diags[-1]['nan_commands']) == 2
     # soft limit: the piston, at ~0.2 m/s under drive 0.3, reaches the end-stop buffer
     # (39 mm, §3.1.2.3) at under a quarter of that speed: the drive into the end was refused.
     # (It does creep on: the valve model's dead band holds the spool at +0.1 once the

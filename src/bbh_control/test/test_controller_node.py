@@ -136,3 +136,21 @@ def test_joints_found_by_name_and_bad_state_gets_null_drive(controller_graph):
     _spin_until(ex, lambda: len(hw.commands) == 2)
     assert hw.commands[1].period_index == 1 and list(hw.commands[1].drive) == [0.0]
     assert node.faults == 1
+
+
+def test_malformed_raw_state_is_counted_and_the_next_one_answered(controller_graph):
+    """A HwState payload that cannot be decoded gets no command (bbh_hw's watchdog nulls
+    the valves); the controller stays up and answers the next good state."""
+    from rclpy.serialization import serialize_message
+    node, hw, ex = controller_graph
+    good = HwState(period_index=5)
+    good.joints.name, good.joints.position = ['leg'], [0.0]
+    good.pressures = [FluidPressure(fluid_pressure=60e5)]
+    raw = serialize_message(good)
+    hw.pub.publish(raw[:len(raw) // 2])                    # truncated in the joint names
+    _spin_until(ex, lambda: node.faults == 1)
+    assert hw.commands == []
+    hw.publish_state(6, -0.004, 60e5)
+    _spin_until(ex, lambda: len(hw.commands) == 1)
+    assert hw.commands[0].period_index == 6
+    assert hw.commands[0].drive[0] == pytest.approx(0.8, abs=1e-12)

@@ -20,6 +20,7 @@ dead controller never stalls a lock-step simulator.  All rules live in
 """
 from __future__ import annotations
 
+import math
 import sys
 import threading
 import time
@@ -329,11 +330,14 @@ class HwNode(LifecycleNode):
         try:
             msg = wire.decode_valve_command(raw)
         except wire.WireError as exc:
-            # a command that cannot be read is a refused command: the watchdog ages on
+            # unreadable: refused like a NaN command, so the awaited period goes out at null
             self.io.safety.counters.malformed_commands += 1
             if self.refused_log_budget > 0:
                 self.refused_log_budget -= 1
-                self.get_logger().error(f'command refused: {exc}')
+                self.get_logger().error(f'period {self.pending_k}: command refused: {exc}')
+            if self.pending_k is not None:
+                self.io.on_command(self.pending_k, [math.nan] * len(self.names))
+                self._answer()
             return
         j = msg.period_index
         if self.writer_fault_names:
