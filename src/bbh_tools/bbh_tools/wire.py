@@ -4,7 +4,7 @@ rclpy turns every message it takes into Python message objects and every
 message it publishes back into C structs; for the chain's nested messages
 that costs more than the work the nodes do with them (``python -m
 bbh_tools.wire`` prints the figures side by side: deserialising a
-``bbh_msgs/HwState`` took 58 us here, decoding it with this module 6 us).
+``bbh_msgs/HwState`` took 62 us here, decoding it with this module 7 us).
 The lock-step nodes therefore publish bytes (``Publisher.publish(bytes)``)
 and subscribe with ``raw=True``, and this module converts those bytes to and
 from plain values.  Recorders and other readers see ordinary messages.
