@@ -33,6 +33,14 @@ matched it with our reader, and messages sent in between are never recorded
 (volatile QoS); the simulator therefore starts only once this status covers
 every publisher it sees (``bbh_sim`` ``wait_for_recorder``).
 
+Missing periods: every ``bbh_msgs`` message that carries a ``period_index``
+(:data:`PERIOD_INDEXED_TYPES`) is checked against the previous one of its
+topic.  Periods skipped in between (lost in DDS before the recorder read them,
+e.g. a reader queue overrun under load, or never published) are counted,
+logged once per topic when first seen and summed up when the recording closes,
+so a recording with holes never passes silently.  A period index that goes
+back (the simulator's reset, its start-up handshake) starts the count afresh.
+
 SIGINT and SIGTERM stop the spin loop between callbacks, so the open segment
 is always closed with its ``metadata.yaml``.
 """
@@ -56,6 +64,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 
 from bbh_core.params import ParamSpec, ParamsError, is_robot_key, validate
+from bbh_tools import wire
 from bbh_tools.bag import STORAGE_IDS, BagError, SegmentedBagWriter, typestore_for_bbh
 from bbh_tools.node_support import (TOPIC_RECORDER_STATUS, LoopbackRequiredError,
                                     declare_schema, fatal, latched_qos, make_executor,
@@ -69,6 +78,10 @@ STATUS_POLL_S = 0.05        # wall time between checks of the matched publisher 
 _TYPE_RE = re.compile(r'^[A-Za-z][A-Za-z0-9_]*/msg/[A-Za-z][A-Za-z0-9_]*$')
 CLOCK_TOPIC = '/clock'
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
+#: message types whose CDR starts with a Header then ``uint64 period_index``
+PERIOD_INDEXED_TYPES = frozenset(f'bbh_msgs/msg/{t}' for t in (
+    'DaqSample', 'DaqCommand', 'HwState', 'ValveCommand', 'HopperState', 'PlantState',
+    'BodyTruth'))
 _CLOCK_LE = struct.Struct('<iI')      # builtin_interfaces/Time: int32 sec, uint32 nanosec
 _CLOCK_BE = struct.Struct('>iI')
 
@@ -82,6 +95,27 @@ def clock_ns_from_cdr(raw: bytes) -> int:
     """
     sec, nanosec = (_CLOCK_LE if raw[1] & 1 else _CLOCK_BE).unpack_from(raw, 4)
     return sec * 1_000_000_000 + nanosec
+
+class PeriodGaps:
+    """Periods missing between consecutive messages of each period-indexed topic."""
+
+    def __init__(self) -> None:
+        self.last: dict[str, int] = {}
+        self.missing: dict[str, int] = {}
+
+    def add(self, topic: str, k: int) -> int:
+        """Record period ``k`` of ``topic``; returns how many periods before it are missing.
+
+        A repeated or earlier ``k`` (handshake, reset) is not a gap: counting restarts there.
+        """
+        last = self.last.get(topic)
+        self.last[topic] = k
+        if last is None or k <= last + 1:
+            return 0
+        gap = k - last - 1
+        self.missing[topic] = self.missing.get(topic, 0) + gap
+        return gap
+
 
 RECORDER_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('topics', 'str[]', 'topics to record, each "topic_name:pkg/msg/Type", e.g. '
@@ -155,6 +189,9 @@ class RecorderNode(Node):
         self._stop_requested = False
         self._batch_interval_s = values['batch_interval_s']
         self._unclocked = 0             # messages stamped before the first /clock
+        self.gaps = PeriodGaps()
+        self._indexed = {self.resolve_topic_name(t) for t, ty in pairs
+                         if ty in PERIOD_INDEXED_TYPES}
         # sim time from the recorded /clock (module docstring); else the node clock
         self._clock_topic: str | None = None
         self._sim_time_ns = 0
@@ -237,7 +274,30 @@ class RecorderNode(Node):
             self.get_logger().info('no /clock processed yet: stamping 0 until it arrives')
         self._unclocked += 1
 
+    def _check_period(self, topic: str, raw: bytes) -> None:
+        try:
+            k = wire.period_index(raw)
+        except wire.WireError as exc:
+            self.get_logger().warning(f'{topic}: {exc}', throttle_duration_sec=10.0)
+            return
+        gap = self.gaps.add(topic, k)
+        if gap and self.gaps.missing[topic] == gap:          # the first hole of this topic
+            self.get_logger().warning(
+                f'{topic}: {gap} periods missing before period {k} (lost before the '
+                'recorder read them, or never published); the total is logged at close')
+
     def _make_callback(self, topic: str) -> Callable[[bytes], None]:
+        on_message = self._make_writer_callback(topic)
+        if topic not in self._indexed:
+            return on_message
+        check = self._check_period
+
+        def on_indexed_message(raw: bytes) -> None:
+            check(topic, raw)
+            on_message(raw)
+        return on_indexed_message
+
+    def _make_writer_callback(self, topic: str) -> Callable[[bytes], None]:
         write = self._writer.write
         if self._clock_topic is None:
             stamp = self._stamp_ns
@@ -337,6 +397,11 @@ class RecorderNode(Node):
                 writer.close()
                 note = (f'; {self._unclocked} stamped 0 (before the first /clock)'
                         if self._unclocked else '')
+                gaps = getattr(self, 'gaps', None)
+                if gaps is not None and gaps.missing:
+                    self.get_logger().warning(
+                        'periods missing from the recording: ' + ', '.join(
+                            f'{t} {n}' for t, n in sorted(gaps.missing.items())))
                 self.get_logger().info(f'closed {writer.out_dir}: {writer.message_count} '
                                        f'messages in {writer.segment_count} segments{note}')
             except BagError as exc:

@@ -33,11 +33,12 @@ __all__ = ['WireError', 'DaqSampleData', 'HwStateData', 'ImuData', 'ValveCommand
            'DaqCommandData', 'DaqSampleEncoder', 'DaqCommandEncoder', 'ValveCommandEncoder',
            'HwStateEncoder', 'decode_daq_sample', 'decode_daq_command', 'decode_valve_command',
            'decode_hw_state', 'HopEventData', 'HopperStateData', 'HopperStateCodec',
-           'decode_hopper_state', 'HOPPER_SCALARS', 'HOPPER_LAST']
+           'decode_hopper_state', 'HOPPER_SCALARS', 'HOPPER_LAST', 'period_index']
 
 _CDR_LE = b'\x00\x01\x00\x00'
 _ZEROS = bytes(8)
 _LE = struct.Struct('<I')            # sequence lengths, string lengths
+_BE = struct.Struct('>I')
 _TIME_LE = struct.Struct('<iI')
 _HEAD_LE = struct.Struct('<iII')     # stamp sec, nanosec, frame_id length
 _U64_LE = struct.Struct('<Q')
@@ -628,6 +629,22 @@ def _header_le(raw: bytes, what: str) -> tuple[int, int, int, int]:
     off = 16 + n
     off += -(off - 4) % 8
     return sec, nsec, _U64_LE.unpack_from(raw, off)[0], off + 8
+
+
+def period_index(raw: bytes) -> int:
+    """``period_index`` of any payload that starts ``std_msgs/Header header; uint64
+    period_index`` (every bbh_msgs lock-step and ground-truth message).
+
+    :raises WireError: not plain CDR, or too short.
+    """
+    if len(raw) >= 16 and raw[0] == 0 and raw[1] in (0, 1):
+        le = raw[1] == 1
+        n = (_LE if le else _BE).unpack_from(raw, 12)[0]
+        off = 16 + n
+        off += -(off - 4) % 8
+        if off + 8 <= len(raw):
+            return struct.unpack_from('<Q' if le else '>Q', raw, off)[0]
+    raise WireError(f'no header + period_index in a payload of {len(raw)} bytes')
 
 
 def _doubles_le(raw: bytes, off: int) -> tuple[array.array, int]:

@@ -1,0 +1,87 @@
+"""The recorder counts periods missing between consecutive period-indexed messages.
+
+In-process: a publisher sends DaqCommand periods 0-3, 7-9 (three lost), then 0-1 again
+(a simulator reset); the recorder reports 3 missing periods on that topic and none on
+the /diagnostics topic it also records, and the bag holds every message it was sent.
+ROS_DOMAIN_ID 166.
+"""
+import time
+
+import pytest
+
+DOMAIN = 166
+
+
+def test_period_gaps_counting():
+    from bbh_tools.recorder_node import PeriodGaps
+    g = PeriodGaps()
+    assert [g.add('a', k) for k in (0, 0, 1, 2, 5, 6, 10)] == [0, 0, 0, 0, 2, 0, 3]
+    assert [g.add('a', k) for k in (0, 1, 3)] == [0, 0, 1]       # reset: counting restarts
+    assert g.add('b', 100) == 0                                     # first message of a topic
+    assert g.missing == {'a': 6}
+
+
+@pytest.mark.parametrize('frame_id', ['', 'x', 'abcd', 'abcdefg'])
+def test_period_index_of_every_indexed_type(frame_id):
+    from rclpy.serialization import serialize_message
+
+    from bbh_msgs import msg
+    from bbh_tools import wire
+    from bbh_tools.recorder_node import PERIOD_INDEXED_TYPES
+    for name in sorted(PERIOD_INDEXED_TYPES):
+        m = getattr(msg, name.rsplit('/', 1)[1])()
+        m.header.frame_id = frame_id
+        m.period_index = 2 ** 33 + 7
+        assert wire.period_index(serialize_message(m)) == 2 ** 33 + 7, name
+    with pytest.raises(wire.WireError, match='no header'):
+        wire.period_index(b'\x00\x01\x00\x00' + bytes(8))
+
+
+def test_recorder_reports_missing_periods(tmp_path):
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+
+    from bbh_msgs.msg import DaqCommand
+    from bbh_tools import node_support as ns
+    from bbh_tools.bag import read_recording
+    from bbh_tools.recorder_node import RecorderNode
+    out = tmp_path / 'bag'
+    rclpy.init(args=['--ros-args', '-p',
+                     'topics:=["/bbh/daq/command:bbh_msgs/msg/DaqCommand",'
+                     '"/diagnostics:diagnostic_msgs/msg/DiagnosticArray"]',
+                     '-p', f'output_dir:={out}', '-p', 'batch_interval_s:=0.0'],
+               domain_id=DOMAIN)
+    rec = None
+    try:
+        rec = RecorderNode()
+        src = Node('gap_source')
+        pub = src.create_publisher(DaqCommand, ns.TOPIC_DAQ_COMMAND, ns.lockstep_qos())
+        diag = src.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        ex = SingleThreadedExecutor()
+        ex.add_node(rec)
+        ex.add_node(src)
+        end = time.monotonic() + 10.0
+        while pub.get_subscription_count() < 1 or diag.get_subscription_count() < 1:
+            assert time.monotonic() < end, 'recorder did not match'
+            ex.spin_once(timeout_sec=0.05)
+        sent = [0, 1, 2, 3, 7, 8, 9, 0, 1]
+        for k in sent:
+            m = DaqCommand(period_index=k, analog_out_v=[0.0])
+            m.header.stamp.nanosec = k * 1_000_000
+            pub.publish(m)
+            diag.publish(DiagnosticArray())
+        end = time.monotonic() + 10.0
+        while rec.message_count < 2 * len(sent):
+            assert time.monotonic() < end, f'recorded {rec.message_count} of {2 * len(sent)}'
+            ex.spin_once(timeout_sec=0.05)
+        assert rec.gaps.missing == {'/bbh/daq/command': 3}
+        ex.shutdown()
+        src.destroy_node()
+    finally:
+        if rec is not None:
+            rec.destroy_node()
+        rclpy.try_shutdown()
+    data = read_recording(out, topics=['/bbh/daq/command'])
+    assert [m.period_index for _, m in data['/bbh/daq/command']] == sent
