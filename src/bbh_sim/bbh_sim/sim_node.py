@@ -38,7 +38,6 @@ Both responses name the number of periods integrated so far.
 """
 from __future__ import annotations
 
-import array
 import json
 import math
 import sys
@@ -105,11 +104,6 @@ class GraphNotReadyError(RuntimeError):
     """The nodes the simulator waits for did not appear within startup_timeout_s."""
 
 
-def _doubles(values) -> array.array:
-    """float64[] field value without a per-element Python conversion."""
-    return array.array('d', np.ascontiguousarray(values, dtype=np.float64).tobytes())
-
-
 class SimNode(Node):
     """Lock-step simulator of one robot on one rig, chosen by the params file."""
 
@@ -167,9 +161,8 @@ class SimNode(Node):
         # the chain's messages go as raw CDR (bbh_tools.wire): rclpy's conversions cost more
         self._sample_encoder = wire.DaqSampleEncoder(self.robot.daq.analog_in_channels,
                                                      self.robot.daq.encoder_channels)
-        self._truth_msg = PlantState()
-        self._truth_msg.actuator_names = list(self.robot.actuator_names)
-        self._body_msg = BodyTruth()
+        self._truth_encoder = wire.PlantStateEncoder(self.robot.actuator_names)
+        self._body_encoder = wire.BodyTruthEncoder()
 
         qos = ns.lockstep_qos()
         self.clock_pub = self.create_publisher(Clock, '/clock', qos)
@@ -334,22 +327,16 @@ class SimNode(Node):
         self.timing['truth_s'] += time.perf_counter() - t1
 
     def _publish_truth(self, k: int, truth, stamp) -> None:
-        gt = self._truth_msg
-        gt.header.stamp = stamp
-        gt.period_index = k
-        gt.piston_position_m = _doubles(truth.piston_position_m)
-        gt.piston_velocity_m_s = _doubles(truth.piston_velocity_m_s)
-        gt.piston_pressure_pa = _doubles(truth.piston_pressure_pa)
-        gt.valve_outlet_pressure_pa = _doubles(truth.valve_outlet_pressure_pa)
-        gt.spool_position = _doubles(truth.spool_position)
-        gt.valve_flow_m3_s = _doubles(truth.valve_flow_m3_s)
-        gt.friction_force_n = _doubles(truth.friction_force_n)
-        gt.hydraulic_force_n = _doubles(truth.hydraulic_force_n)
-        gt.valve_drive_a = _doubles(truth.valve_drive_a)
-        self.truth_pub.publish(gt)
-        body = fill_body_truth(self._body_msg, truth, stamp, k)
+        st = (stamp.sec, stamp.nanosec)
+        self.truth_pub.publish(self._truth_encoder.encode(st, k, [
+            truth.piston_position_m.tolist(), truth.piston_velocity_m_s.tolist(),
+            truth.piston_pressure_pa.tolist(), truth.valve_outlet_pressure_pa.tolist(),
+            truth.spool_position.tolist(), truth.valve_flow_m3_s.tolist(),
+            truth.friction_force_n.tolist(), truth.hydraulic_force_n.tolist(),
+            truth.valve_drive_a.tolist()]))
+        body = body_truth_data(truth)
         if body is not None:
-            self.body_pub.publish(body)
+            self.body_pub.publish(self._body_encoder.encode(st, k, body))
 
     def markers(self, stamp) -> MarkerArray:
         """One LINE_LIST marker per link/foot segment of the plant (RViz x, z = plant x, y)."""
@@ -521,8 +508,8 @@ class SimNode(Node):
             self.executor_.spin_once(timeout_sec=max(0.0, target - time.monotonic()))
 
 
-def fill_body_truth(msg: BodyTruth, truth, stamp, k: int) -> BodyTruth | None:
-    """Fill ``msg`` from the optional snapshot fields; None if the plant has none of them.
+def body_truth_data(truth) -> wire.BodyTruthData | None:
+    """BodyTruth values from the optional snapshot fields; None if the plant has none of them.
 
     Body pose (3,) [x_m, y_m, pitch_rad] -> Pose (pitch as a rotation about +z
     of the x-y sagittal plane); velocity (3,) -> Twist linear.x/.y, angular.z.
@@ -533,42 +520,58 @@ def fill_body_truth(msg: BodyTruth, truth, stamp, k: int) -> BodyTruth | None:
     springs = getattr(truth, 'spring_extension_m', None)
     if body_pose is None and joints is None and feet is None and springs is None:
         return None
-    msg.header.stamp = stamp
-    msg.period_index = k
-    msg.has_body = body_pose is not None
+    pose, twist = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0), (0.0,) * 6
     if body_pose is not None:
-        x, y, pitch = (float(v) for v in body_pose)
-        msg.body_pose.position.x, msg.body_pose.position.y = x, y
-        msg.body_pose.orientation.z = math.sin(0.5 * pitch)
-        msg.body_pose.orientation.w = math.cos(0.5 * pitch)
+        x, y, pitch = np.asarray(body_pose, dtype=float).tolist()
+        pose = (x, y, 0.0, 0.0, 0.0, math.sin(0.5 * pitch), math.cos(0.5 * pitch))
         vel = getattr(truth, 'body_velocity', None)
         if vel is not None:
-            msg.body_twist.linear.x, msg.body_twist.linear.y = float(vel[0]), float(vel[1])
-            msg.body_twist.angular.z = float(vel[2])
-    if joints is not None:
-        msg.joints.header.stamp = stamp
-        msg.joints.name = list(getattr(truth, 'joint_names', None) or ())
-        msg.joints.position = _doubles(joints)
-        jv = getattr(truth, 'joint_velocity', None)
-        msg.joints.velocity = _doubles(jv) if jv is not None else array.array('d')
-    for field, value in (('spring_extension_m', springs),
-                         ('heel_angle_rad', getattr(truth, 'heel_angle_rad', None))):
-        setattr(msg, field, _doubles(value) if value is not None else array.array('d'))
+            vx, vy, rate = np.asarray(vel, dtype=float).tolist()
+            twist = (vx, vy, 0.0, 0.0, 0.0, rate)
+    jv = getattr(truth, 'joint_velocity', None)
+    heel = getattr(truth, 'heel_angle_rad', None)
+    ft = fn = fx = fy = ()
     if feet is not None:
         f = np.asarray(feet, dtype=float).reshape(-1, 2)
-        msg.contact_tangential_force_n = _doubles(f[:, 0])
-        msg.contact_normal_force_n = _doubles(f[:, 1])
+        ft, fn = f[:, 0].tolist(), f[:, 1].tolist()
     pos = getattr(truth, 'foot_position_m', None)
     if pos is not None:
         p = np.asarray(pos, dtype=float).reshape(-1, 2)
-        msg.foot_x_m, msg.foot_y_m = _doubles(p[:, 0]), _doubles(p[:, 1])
+        fx, fy = p[:, 0].tolist(), p[:, 1].tolist()
     contact = getattr(truth, 'in_contact', None)
-    if contact is not None:
-        msg.in_contact = [bool(c) for c in contact]
-    energy = getattr(truth, 'energy_j', None)
-    if energy:
-        msg.energy_names = list(energy)
-        msg.energy_j = _doubles([float(v) for v in energy.values()])
+    energy = getattr(truth, 'energy_j', None) or {}
+    return wire.BodyTruthData(
+        body_pose is not None, pose, twist,
+        tuple(getattr(truth, 'joint_names', None) or ()) if joints is not None else (),
+        _floats(joints), _floats(jv if joints is not None else None), _floats(springs),
+        _floats(heel), ft, fn, fx, fy, [bool(c) for c in contact] if contact is not None else [],
+        tuple(energy), [float(v) for v in energy.values()])
+
+
+def _floats(values) -> list:
+    return [] if values is None else np.asarray(values, dtype=float).tolist()
+
+
+def fill_body_truth(msg: BodyTruth, truth, stamp, k: int) -> BodyTruth | None:
+    """The BodyTruth message of :func:`body_truth_data` (the simulator publishes the same
+    values as raw CDR); None if the plant has no body fields."""
+    d = body_truth_data(truth)
+    if d is None:
+        return None
+    msg.header.stamp = stamp
+    msg.period_index = k
+    msg.has_body = d.has_body
+    p, o = msg.body_pose.position, msg.body_pose.orientation
+    p.x, p.y, p.z, o.x, o.y, o.z, o.w = d.pose
+    lin, ang = msg.body_twist.linear, msg.body_twist.angular
+    lin.x, lin.y, lin.z, ang.x, ang.y, ang.z = d.twist
+    msg.joints.header.stamp = stamp
+    msg.joints.name = list(d.joint_names)
+    msg.joints.position, msg.joints.velocity = d.joint_position, d.joint_velocity
+    for field in ('spring_extension_m', 'heel_angle_rad', 'contact_tangential_force_n',
+                  'contact_normal_force_n', 'foot_x_m', 'foot_y_m', 'in_contact', 'energy_j'):
+        setattr(msg, field, list(getattr(d, field)))
+    msg.energy_names = list(d.energy_names)
     return msg
 
 

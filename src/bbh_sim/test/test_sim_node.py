@@ -252,3 +252,33 @@ def test_start_waits_until_the_recorder_has_matched_every_publisher():
             if node is not None:
                 node.destroy_node()
         rclpy.try_shutdown()
+
+
+def test_raw_truth_equals_the_message():
+    """The raw CDR the simulator publishes reads back as the message fill_body_truth builds,
+    and PlantState's as the snapshot's arrays."""
+    from builtin_interfaces.msg import Time
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from bbh_msgs.msg import PlantState
+    from bbh_sim.sim_node import body_truth_data
+    from bbh_tools import wire
+    snap = SimpleNamespace(
+        body_pose=np.array([0.1, 0.9, 0.3]), body_velocity=np.array([0.5, -0.2, 1.5]),
+        joint_names=('left_hip', 'right_hip', 'knee'), joint_position=np.array([0.2, -0.1, 3]),
+        joint_velocity=np.array([1.0, 2.0, 3.0]), spring_extension_m=np.array([0.01, 0.0]),
+        heel_angle_rad=np.array([0.4, 0.5]), contact_force_n=np.array([[5.0, 300.0], [0., 0.]]),
+        foot_position_m=np.array([[0.12, 0.0], [0.05, 0.02]]),
+        in_contact=np.array([True, False]), energy_j={'kinetic': 1.5, 'spring': 0.25, 'oil': 2})
+    enc = wire.BodyTruthEncoder()
+    for s in (snap, SimpleNamespace(spring_extension_m=np.array([0.02]))):
+        raw = enc.encode((2, 5), 2000, body_truth_data(s))
+        expected = serialize_message(fill_body_truth(BodyTruth(), s, Time(sec=2, nanosec=5),
+                                                     2000))
+        assert deserialize_message(raw, BodyTruth) == deserialize_message(expected, BodyTruth)
+    arrays = [[0.1 * i + a for a in range(3)] for i in range(len(wire.PLANT_STATE_ARRAYS))]
+    m = deserialize_message(wire.PlantStateEncoder(['a', 'b', 'c']).encode((1, 2), 3, arrays),
+                            PlantState)
+    assert list(m.actuator_names) == ['a', 'b', 'c'] and m.period_index == 3
+    for f, arr in zip(wire.PLANT_STATE_ARRAYS, arrays):
+        assert list(getattr(m, f)) == arr, f

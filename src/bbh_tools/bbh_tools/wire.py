@@ -33,7 +33,8 @@ __all__ = ['WireError', 'DaqSampleData', 'HwStateData', 'ImuData', 'ValveCommand
            'DaqCommandData', 'DaqSampleEncoder', 'DaqCommandEncoder', 'ValveCommandEncoder',
            'HwStateEncoder', 'decode_daq_sample', 'decode_daq_command', 'decode_valve_command',
            'decode_hw_state', 'HopEventData', 'HopperStateData', 'HopperStateCodec',
-           'decode_hopper_state', 'HOPPER_SCALARS', 'HOPPER_LAST', 'period_index']
+           'decode_hopper_state', 'HOPPER_SCALARS', 'HOPPER_LAST', 'period_index',
+           'PLANT_STATE_ARRAYS', 'PlantStateEncoder', 'BodyTruthData', 'BodyTruthEncoder']
 
 _CDR_LE = b'\x00\x01\x00\x00'
 _ZEROS = bytes(8)
@@ -621,6 +622,123 @@ def decode_hopper_state(raw: bytes) -> HopperStateData:
     last = r.fixed_doubles(6)
     return HopperStateData(stamp, k, act, *per_act, legs, sd, sv, stance, fx, fy, *scalars,
                            hop_count, *last, _read_events(r))
+
+
+#: bbh_msgs/PlantState float64[] fields, in message order (one value per actuator each)
+PLANT_STATE_ARRAYS = ('piston_position_m', 'piston_velocity_m_s', 'piston_pressure_pa',
+                      'valve_outlet_pressure_pa', 'spool_position', 'valve_flow_m3_s',
+                      'friction_force_n', 'hydraulic_force_n', 'valve_drive_a')
+
+
+class PlantStateEncoder:
+    """Encodes PlantState for fixed actuator names (the simulator's ground truth)."""
+
+    def __init__(self, actuator_names: Sequence[str]) -> None:
+        self.n = len(actuator_names)
+        lay = _header_layout()
+        lay.const_u32(self.n)
+        for name in actuator_names:
+            lay.const_string(name.encode())
+        for _ in PLANT_STATE_ARRAYS:
+            lay.const_u32(self.n)
+            if self.n:
+                lay.var('d', 8, self.n)
+        self._struct, self._slots, self._template = lay.compile()
+
+    def encode(self, stamp: tuple[int, int], period_index: int,
+               arrays: Sequence[Sequence[float]]) -> bytes:
+        """``arrays``: the :data:`PLANT_STATE_ARRAYS`, n_actuators values each."""
+        values = [stamp[0], stamp[1], period_index]
+        for arr in arrays:
+            if len(arr) != self.n:
+                raise ValueError(f'PlantState layout has {self.n} actuators, got {len(arr)} '
+                                 'values')
+            values += arr
+        if len(arrays) != len(PLANT_STATE_ARRAYS):
+            raise ValueError(f'PlantState has {len(PLANT_STATE_ARRAYS)} arrays, got '
+                             f'{len(arrays)}')
+        args = self._template[:]
+        for i, v in zip(self._slots, values):
+            args[i] = v
+        return _CDR_LE + self._struct.pack(*args)
+
+
+class BodyTruthData(NamedTuple):
+    """bbh_msgs/BodyTruth as plain values (empty sequences where the rig has none)."""
+    has_body: bool
+    pose: tuple        # position x, y, z, orientation x, y, z, w
+    twist: tuple       # linear x, y, z, angular x, y, z
+    joint_names: tuple
+    joint_position: Sequence[float]
+    joint_velocity: Sequence[float]
+    spring_extension_m: Sequence[float]
+    heel_angle_rad: Sequence[float]
+    contact_tangential_force_n: Sequence[float]
+    contact_normal_force_n: Sequence[float]
+    foot_x_m: Sequence[float]
+    foot_y_m: Sequence[float]
+    in_contact: Sequence[bool]
+    energy_names: tuple
+    energy_j: Sequence[float]
+
+
+class BodyTruthEncoder:
+    """Encodes BodyTruth; one compiled layout per set of names and counts (cached)."""
+
+    def __init__(self) -> None:
+        self._layouts: dict[tuple, tuple] = {}
+
+    def _layout(self, d: BodyTruthData) -> tuple:
+        key = (d.joint_names, len(d.joint_position), len(d.joint_velocity),
+               len(d.spring_extension_m), len(d.heel_angle_rad),
+               len(d.contact_tangential_force_n), len(d.contact_normal_force_n),
+               len(d.foot_x_m), len(d.foot_y_m), len(d.in_contact), d.energy_names,
+               len(d.energy_j))
+        found = self._layouts.get(key)
+        if found is not None:
+            return found
+        lay = _header_layout()
+        lay.var('?', 1)                          # has_body
+        lay.var('d', 8, 7)                       # body_pose
+        lay.var('d', 8, 6)                       # body_twist
+        lay.var('i', 4)
+        lay.var('I', 4)                          # joints.header.stamp
+        lay.const_string(b'')
+
+        def doubles(n: int) -> None:
+            lay.const_u32(n)
+            if n:
+                lay.var('d', 8, n)
+
+        def strings(names: tuple) -> None:
+            lay.const_u32(len(names))
+            for name in names:
+                lay.const_string(name.encode())
+        strings(d.joint_names)
+        doubles(len(d.joint_position))
+        doubles(len(d.joint_velocity))
+        lay.const_u32(0)                         # joints.effort
+        for n in key[3:9]:
+            doubles(n)
+        lay.const_u32(len(d.in_contact))
+        if d.in_contact:
+            lay.var('?', 1, len(d.in_contact))
+        strings(d.energy_names)
+        doubles(len(d.energy_j))
+        found = self._layouts[key] = lay.compile()
+        return found
+
+    def encode(self, stamp: tuple[int, int], period_index: int, d: BodyTruthData) -> bytes:
+        st, slots, template = self._layout(d)
+        values = [stamp[0], stamp[1], period_index, bool(d.has_body), *d.pose, *d.twist,
+                  stamp[0], stamp[1], *d.joint_position, *d.joint_velocity,
+                  *d.spring_extension_m, *d.heel_angle_rad, *d.contact_tangential_force_n,
+                  *d.contact_normal_force_n, *d.foot_x_m, *d.foot_y_m,
+                  *(bool(c) for c in d.in_contact), *d.energy_j]
+        args = template[:]
+        for i, v in zip(slots, values):
+            args[i] = v
+        return _CDR_LE + st.pack(*args)
 
 
 def _header_le(raw: bytes, what: str) -> tuple[int, int, int, int]:
