@@ -12,6 +12,7 @@ import pathlib
 import shutil
 import signal
 import subprocess
+import sys
 import time
 from dataclasses import dataclass, field
 
@@ -90,6 +91,7 @@ class Graph:
     procs: dict[str, subprocess.Popen] = field(default_factory=dict)
     env: dict[str, str] | None = None       # every node's environment; None = node_environment()
     killed: set[str] = field(default_factory=set)   # roles killed on purpose (fault injection)
+    aborted: set[str] = field(default_factory=set)  # roles that ignored SIGINT at stop()
 
     def start(self, role: str, extra_params: dict[str, str] | None = None,
               env: dict[str, str] | None = None) -> subprocess.Popen:
@@ -142,6 +144,7 @@ class Graph:
             try:
                 codes['recorder'] = recorder.wait(timeout=timeout_s)
             except subprocess.TimeoutExpired:
+                self.aborted.add('recorder')
                 codes['recorder'] = self._abort(recorder)
         # the other nodes get their own timeout: closing a long recording can take most of it
         deadline = time.monotonic() + timeout_s
@@ -154,6 +157,7 @@ class Graph:
             try:
                 codes[role] = proc.wait(timeout=max(0.1, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
+                self.aborted.add(role)
                 codes[role] = self._abort(proc)
         return codes
 
@@ -172,6 +176,26 @@ class Graph:
 
     def __exit__(self, *exc) -> None:
         self.stop()
+
+
+#: frames of rclpy's teardown in which a node was seen to hang at exit (Fast DDS
+#: participant deletion after SIGINT, about once in several hundred node exits here)
+TEARDOWN_FRAMES = (' in destroy_node', ' in try_shutdown', ' in shutdown')
+
+
+def stuck_in_teardown(log: str) -> bool:
+    """True if the node's last faulthandler dump (SIGABRT from :meth:`Graph.stop`) shows its
+    main thread inside rclpy's teardown, i.e. after its work was done.
+
+    Only the innermost frame of the main thread (``Current thread``) counts: a node
+    stuck in a callback or its own code is a failure like any other.
+    """
+    i = log.rfind('Current thread')
+    if i < 0 or 'Fatal Python error: Aborted' not in log[:i]:
+        return False
+    frames = [ln for ln in log[i:].splitlines()[1:] if ln.startswith('  File ')]
+    return bool(frames) and any(f in frames[0] for f in TEARDOWN_FRAMES) \
+        and 'rclpy' in frames[0]
 
 
 def topics_parameter(topics=BENCH_TOPICS) -> str:
@@ -283,6 +307,12 @@ def run_graph(install_dir: pathlib.Path, params_files: list[pathlib.Path],
         raise GraphError(f'simulator exited with {code}:\n{graph.log("sim")[-3000:]}')
     bad = {r: c for r, c in codes.items()
            if r != 'sim' and r not in graph.killed and c not in (0, -signal.SIGINT)}
+    for r in [r for r in bad if r != 'recorder' and r in graph.aborted
+              and stuck_in_teardown(graph.log(r))]:
+        # the run and its recording are complete; only the process's exit hung
+        print(f'[bbh] warning: {r} hung in rclpy teardown after SIGINT and was aborted '
+              f'(log: {graph.log_dir / (r + ".log")})', file=sys.stderr, flush=True)
+        del bad[r]
     if bad:
         raise GraphError(f'nodes failed: {bad}\n' + '\n'.join(
             f'--- {r}\n{graph.log(r)[-1500:]}' for r in bad))
