@@ -205,10 +205,17 @@ def stamp_from_ns(time_ns: int):
     return Time(sec=time_ns // 1_000_000_000, nanosec=time_ns % 1_000_000_000)
 
 
-def lockstep_qos(depth: int = 1000):
+#: keep-last depth of every lock-step topic, writers and the recorder's readers alike
+#: [messages]: 10 s at 1 kHz.  The chain does not wait for the recorder; at 1000 a
+#: fresh-clone CI run lost 376-621 periods per topic once the raw-CDR chain ran at
+#: 1.5x real time with the recorder about 1.6 s behind (its missing-period check said so).
+LOCKSTEP_DEPTH = 10000
+
+
+def lockstep_qos(depth: int = LOCKSTEP_DEPTH):
     """Reliable, volatile, keep-last QoS of every graph topic.
 
-    The deep history lets a briefly stalled subscriber (the recorder, a VM
+    The deep history lets a subscriber that falls behind (the recorder, a VM
     pause of ~30 ms) catch up without the writer dropping samples.
     """
     from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy, DurabilityPolicy

@@ -19,7 +19,7 @@ Parameters (node section ``bbh_recorder``):
 ``output_dir``          str    recording directory, must not hold a recording (required)
 ``storage_id``          str    ``mcap`` (default) or ``sqlite3``
 ``segment_duration_s``  float  message time per segment [s], default 1.0
-``qos_depth``           int    reliable keep-last depth per subscription, default 1000
+``qos_depth``           int    reliable keep-last depth per subscription, default 10000
 ``flush_interval_s``    float  wall time between hand-overs to the OS [s], default 0.01;
                                bounds what a kill -9 loses
 ``batch_interval_s``    float  wall time the spin loop sleeps between batches [s],
@@ -66,7 +66,7 @@ from rclpy.signals import SignalHandlerOptions
 from bbh_core.params import ParamSpec, ParamsError, is_robot_key, validate
 from bbh_tools import wire
 from bbh_tools.bag import STORAGE_IDS, BagError, SegmentedBagWriter, typestore_for_bbh
-from bbh_tools.node_support import (TOPIC_RECORDER_STATUS, LoopbackRequiredError,
+from bbh_tools.node_support import (LOCKSTEP_DEPTH, TOPIC_RECORDER_STATUS, LoopbackRequiredError,
                                     declare_schema, fatal, latched_qos, make_executor,
                                     reject_unknown_overrides, require_localhost_discovery)
 
@@ -125,8 +125,8 @@ RECORDER_SPECS: tuple[ParamSpec, ...] = (
               choices=STORAGE_IDS),
     ParamSpec('segment_duration_s', 'float', 'message (sim) time per bag segment [s]',
               default=1.0, minimum=0.0, exclusive_minimum=True),
-    ParamSpec('qos_depth', 'int', 'keep-last depth of each reliable subscription [messages]',
-              default=1000, minimum=1),
+    ParamSpec('qos_depth', 'int', 'keep-last depth of each reliable subscription [messages]; '
+              'as deep as the lock-step writers', default=LOCKSTEP_DEPTH, minimum=1),
     ParamSpec('flush_interval_s', 'float',
               'wall time between hand-overs of buffered data to the OS [s]; a kill -9 '
               'loses at most about this much', default=0.01, minimum=0.0),

@@ -757,10 +757,10 @@ def period_index(raw: bytes) -> int:
     """
     if len(raw) >= 16 and raw[0] == 0 and raw[1] in (0, 1):
         le = raw[1] == 1
-        n = (_LE if le else _BE).unpack_from(raw, 12)[0]
+        n = (_LE if le else _BE).unpack_from(raw, 12)[0]      # frame_id length, NUL included
         off = 16 + n
         off += -(off - 4) % 8
-        if off + 8 <= len(raw):
+        if n and off + 8 <= len(raw):
             return struct.unpack_from('<Q' if le else '>Q', raw, off)[0]
     raise WireError(f'no header + period_index in a payload of {len(raw)} bytes')
 
