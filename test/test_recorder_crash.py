@@ -6,7 +6,9 @@ killed is lost with it, whatever the writer does.  So the run pauses at
 1.5 s of sim time and gives the recorder ``DRAIN_S`` to catch up, then
 streams again: the kill comes ``STREAMING_PERIODS`` after the resume, in
 the middle of writing an open segment, with a backlog bounded by those
-periods rather than by how loaded the machine is.
+periods rather than by how loaded the machine is.  The simulator then
+runs more than ``recorder_max_lag_s`` ahead of the dead recorder's last
+progress report, waits ``RECORDER_STALL_S`` for it, gives it up and finishes.
 """
 import signal
 import time
@@ -65,3 +67,6 @@ def test_kill_recorder_mid_run_recovers_95_percent(tmp_path):
     missing = sorted(set(range(int(paused_at) + 1)) - set(k.tolist()))
     assert not missing, f'{len(missing)} periods before the pause lost, first {missing[:5]}'
     assert report is not None
+    # the killed recorder's progress stopped: the simulator waited for it (recorder_max_lag_s,
+    # 2 s of sim time after its last report), then gave it up and finished the run
+    assert 'no longer waiting for it' in sim_log, sim_log[-2000:]

@@ -8,6 +8,12 @@ command that does not arrive within ``command_timeout_s`` of wall time is
 counted as a miss and the last command is held.  With ``lock_step: false``
 the loop is paced to wall time instead and uses the latest command.
 
+Recorders (``bbh_recorder``) report the sim time they have recorded up to on
+``/bbh/recorder/progress``.  In lock-step a period more than
+``recorder_max_lag_s`` ahead of the slowest one waits for it
+(:class:`bbh_tools.node_support.RecorderBackPressure`), so a recorder that
+cannot keep up slows the run down instead of losing periods.
+
 The plant comes from :func:`bbh_core.plant.make_plant`, i.e. from
 ``robot.rig`` in the params file.
 
@@ -80,6 +86,11 @@ NODE_SPECS = [
               'if recorders are in the graph (publishers of /bbh/recorder/status), start only '
               'once each has DDS-matched every publisher of its topics that the simulator sees',
               default=True),
+    ParamSpec('recorder_max_lag_s', 'float',
+              'lock-step only: publish a period only while it is at most this much sim time '
+              'ahead of every recorder\'s reported progress (/bbh/recorder/progress), else wait '
+              'for the recorder, so a slow recorder never loses periods; keep it well under the '
+              'recorder\'s qos_depth periods [s]; 0 = never wait', default=2.0, minimum=0.0),
     ParamSpec('startup_settle_s', 'float', 'wall-clock pause after the graph connected [s]',
               default=0.5, minimum=0.0),
     ParamSpec('settle_s', 'float', 'sim time at the start (and after a reset) with extra spring '
@@ -94,6 +105,8 @@ NODE_SPECS = [
 ]
 
 ACK_TIMEOUT_S = 10.0        # wall-clock wait at exit for readers to acknowledge [s]
+RECORDER_STALL_S = 3.0      # wall time a lagging recorder may stay silent before it is given up [s]
+RECORDER_WAIT_SPIN_S = 0.01  # wake-up while waiting for a recorder [s]
 PAUSED_SPIN_S = 0.05        # wake-up while paused: services stay responsive
 MARKER_LINE_WIDTH_M = 0.004
 _LINK_COLOUR = ColorRGBA(r=0.2, g=0.4, b=0.9, a=1.0)
@@ -120,6 +133,10 @@ class SimNode(Node):
         self.startup_settle_s = values['startup_settle_s']
         self.wait_for_recorder = values['wait_for_recorder']
         self.recorder_status: dict[str, dict[str, int]] = {}   # recorder name -> topic -> matched
+        self.back_pressure = ns.RecorderBackPressure(
+            int(round(values['recorder_max_lag_s'] * 1e9)) if values['lock_step'] else 0,
+            RECORDER_STALL_S)
+        self.recorder_waits = 0
         self.marker_frame_id = values['marker_frame_id']
         self.wait_for = []
         for entry in values['wait_for_subscribers']:
@@ -150,7 +167,8 @@ class SimNode(Node):
         self.paused = False
         self.reset_requested = False
         self.resets = 0
-        self.timing = {'integrate_s': 0.0, 'publish_s': 0.0, 'truth_s': 0.0, 'wait_s': 0.0}
+        self.timing = {'integrate_s': 0.0, 'publish_s': 0.0, 'truth_s': 0.0, 'wait_s': 0.0,
+                       'recorder_wait_s': 0.0}
         self._wall_start = 0.0
         self._cmd: wire.DaqCommandData | None = None   # command already received for period k
         self.k = 0                              # next period to run
@@ -177,6 +195,8 @@ class SimNode(Node):
         self.recorder_status_sub = self.create_subscription(
             DiagnosticStatus, ns.TOPIC_RECORDER_STATUS, self._on_recorder_status,
             ns.latched_qos())
+        self.recorder_progress_sub = self.create_subscription(
+            DiagnosticStatus, ns.TOPIC_RECORDER_PROGRESS, self._on_recorder_progress, 10)
         self.reset_srv = self.create_service(Trigger, '~/reset', self._on_reset)
         self.pause_srv = self.create_service(SetBool, '~/pause', self._on_pause)
         self.executor_ = ns.make_executor()
@@ -202,6 +222,36 @@ class SimNode(Node):
             self.recorder_status[msg.name] = {kv.key: int(kv.value) for kv in msg.values}
         except ValueError:
             self.get_logger().warning(f'ignoring malformed recorder status from {msg.name!r}')
+
+    def _on_recorder_progress(self, msg: DiagnosticStatus) -> None:
+        for kv in msg.values:
+            if kv.key == ns.RECORDER_PROGRESS_KEY:
+                try:
+                    self.back_pressure.report(msg.name, int(kv.value), time.monotonic())
+                except ValueError:
+                    break
+                return
+        self.get_logger().warning(f'ignoring malformed recorder progress from {msg.name!r}',
+                                  throttle_duration_sec=10.0)
+
+    def _wait_for_recorders(self, k: int) -> None:
+        """Spin until every recorder is within half the allowed lag of period k (or given up)."""
+        t_ns = k * self.dt_ns
+        bp = self.back_pressure
+        self.recorder_waits += 1
+        if self.recorder_waits == 1:
+            self.get_logger().info(
+                f'period {k}: {bp.lag_s(t_ns):.3f} s ahead of the slowest recorder, waiting '
+                'for it (recorder_max_lag_s); later waits are counted in the timing report')
+        t0 = time.monotonic()
+        while not bp.caught_up(t_ns) and rclpy.ok(context=self.context):
+            self.executor_.spin_once(timeout_sec=RECORDER_WAIT_SPIN_S)
+            for name in bp.give_up_stalled(t_ns, time.monotonic()):
+                self.get_logger().error(
+                    f'period {k}: recorder {name} reported no progress for {RECORDER_STALL_S} s; '
+                    'no longer waiting for it (its recording will miss periods, and its '
+                    'missing-period count will say how many)')
+        self.timing['recorder_wait_s'] += time.monotonic() - t0
 
     def _on_reset(self, _request, response):
         self.reset_requested = True
@@ -394,6 +444,8 @@ class SimNode(Node):
         :raises PlantDivergedError: from the plant.
         """
         if cmd is None:
+            if self.back_pressure.must_wait(k * self.dt_ns):
+                self._wait_for_recorders(k)
             self._publish_period(k)
             if self.lock_step:
                 cmd = self._await_command(k, self.command_timeout_s)
@@ -476,7 +528,8 @@ class SimNode(Node):
             f'(real-time factor {sim / wall:.2f}), missed commands {self.missed_commands}')
         report = {'periods': self.periods_run, 'sim_s': sim, 'wall_s': wall,
                   'cpu_s': time.process_time() - cpu_start, 'resets': self.resets,
-                  'missed_commands': self.missed_commands, 'lock_step': self.lock_step}
+                  'missed_commands': self.missed_commands, 'lock_step': self.lock_step,
+                  'recorder_waits': self.recorder_waits}
         report.update(self.timing)
         self.get_logger().info('timing ' + json.dumps(report))
         return 0

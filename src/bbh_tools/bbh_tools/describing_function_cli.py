@@ -30,6 +30,7 @@ import argparse
 import dataclasses
 import json
 import math
+import pathlib
 import sys
 from typing import Any, Sequence
 
@@ -119,7 +120,8 @@ def _build_parser() -> argparse.ArgumentParser:
                    help='override a Table 5.2 model field (repeatable)')
     p.add_argument('--json', action='store_true', help='print one JSON object')
     g = p.add_mutually_exclusive_group()
-    g.add_argument('--plot', default='nyquist.png', help='Nyquist PNG path (default nyquist.png)')
+    g.add_argument('--plot', default='runs/nyquist.png',
+                   help='Nyquist PNG path (default runs/nyquist.png; its folder is created)')
     g.add_argument('--no-plot', action='store_true', help='do not write the Nyquist plot')
     p.add_argument('--check-saturations', default='0.005,0.01,0.02',
                    help='S values of the time-domain self-check (default 0.005,0.01,0.02)')
@@ -226,6 +228,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             res = analyse(model, args.saturation, check, args.sim_duration_s)
             if not args.no_plot:
                 cycle = dfa.limit_cycle(model, args.saturation)
+                pathlib.Path(args.plot).parent.mkdir(parents=True, exist_ok=True)
                 nyquist_plot(model, cycle, args.plot)
                 res['plot'] = str(args.plot)
         except (ValueError, OSError) as exc:

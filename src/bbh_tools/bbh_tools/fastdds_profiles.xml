@@ -18,7 +18,7 @@
   wake-up per reader per 10 ms (dds.ev: hw 2429 -> 984, controller 2316 -> 612,
   sim 1790 -> 625 per second).  The cost: a NACK for a lost sample is answered up
   to 10 ms later.  Over shared memory on loopback no sample was lost in the
-  lock-step runs, and the recorder's 1000-deep reliable queues cover 10 ms many
+  lock-step runs, and the recorder's 10000-deep reliable queues cover 10 ms many
   times over.
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">

@@ -206,9 +206,10 @@ def stamp_from_ns(time_ns: int):
 
 
 #: keep-last depth of every lock-step topic, writers and the recorder's readers alike
-#: [messages]: 10 s at 1 kHz.  The chain does not wait for the recorder; at 1000 a
-#: fresh-clone CI run lost 376-621 periods per topic once the raw-CDR chain ran at
-#: 1.5x real time with the recorder about 1.6 s behind (its missing-period check said so).
+#: [messages]: 10 s at 1 kHz.  At 1000 a fresh-clone CI run lost 376-621 periods per topic
+#: once the raw-CDR chain ran at 1.5x real time with the recorder about 1.6 s behind (its
+#: missing-period check said so).  The simulator now also waits for a recorder more than
+#: ``recorder_max_lag_s`` (2 s) behind (:class:`RecorderBackPressure`), well inside this.
 LOCKSTEP_DEPTH = 10000
 
 
@@ -243,4 +244,76 @@ TOPIC_REFERENCE = '/bbh/control/reference'
 TOPIC_HOPPER_STATE = '/bbh/estimation/hopper_state'
 TOPIC_IMU = '/bbh/hw/imu'
 TOPIC_RECORDER_STATUS = '/bbh/recorder/status'
+TOPIC_RECORDER_PROGRESS = '/bbh/recorder/progress'
+#: the key of the recorder's progress report (diagnostic_msgs/DiagnosticStatus)
+RECORDER_PROGRESS_KEY = 'recorded_sim_time_ns'
 SERVICE_SWITCH_CONTROLLER = '/bbh/control/switch_controller'
+
+
+class RecorderBackPressure:
+    """When to hold the lock-step simulator back for a recorder that fell behind.
+
+    The chain runs as fast as its slowest link, but the recorder is off that
+    chain: it reads every lock-step topic from reliable keep-last queues
+    (``qos_depth`` deep) and, when it falls further behind than that, DDS
+    overwrites the oldest messages and the recording has holes.  Each
+    recorder therefore reports the sim time it has recorded up to
+    (:data:`TOPIC_RECORDER_PROGRESS`), and the simulator publishes period k
+    (sim time ``t_ns``) only while ``t_ns`` minus the slowest recorder's time
+    is at most ``max_lag_ns``; beyond that it waits until the lag is back to
+    ``max_lag_ns / 2`` (so it does not stop and go every period).  A lock-step
+    run is the same whether or not it waited.
+
+    A recorder that reports nothing for ``stall_timeout_s`` of wall time
+    while it is waited for is given up (:meth:`give_up_stalled`) and no
+    longer waited for: the run goes on, and that recorder's own missing-period
+    count says what its recording lost.  ``max_lag_ns = 0`` never waits.
+    Pure bookkeeping (no rclpy); times in ns of sim time, wall times in s.
+    """
+
+    def __init__(self, max_lag_ns: int, stall_timeout_s: float):
+        if max_lag_ns < 0 or not stall_timeout_s > 0.0:
+            raise ValueError(f'max_lag_ns={max_lag_ns} must be >= 0 and '
+                             f'stall_timeout_s={stall_timeout_s} > 0')
+        self.max_lag_ns = int(max_lag_ns)
+        self.stall_timeout_s = float(stall_timeout_s)
+        self.recorded_ns: dict[str, int] = {}      # recorder name -> sim time recorded [ns]
+        self.reported_at_s: dict[str, float] = {}  # recorder name -> wall time of its report
+        self.given_up: set[str] = set()
+        self._floor_ns: int | None = None
+
+    def report(self, name: str, recorded_ns: int, now_s: float) -> None:
+        """Recorder ``name`` has recorded everything up to sim time ``recorded_ns``."""
+        if name in self.given_up:
+            return
+        self.recorded_ns[name] = int(recorded_ns)
+        self.reported_at_s[name] = now_s
+        self._floor_ns = min(self.recorded_ns.values())
+
+    def must_wait(self, t_ns: int) -> bool:
+        """True if period at sim time ``t_ns`` is more than ``max_lag_ns`` ahead of a recorder."""
+        floor = self._floor_ns
+        return floor is not None and self.max_lag_ns > 0 and t_ns - floor > self.max_lag_ns
+
+    def caught_up(self, t_ns: int) -> bool:
+        """True once every recorder is within ``max_lag_ns / 2`` of ``t_ns`` (or none is left)."""
+        floor = self._floor_ns
+        return floor is None or t_ns - floor <= self.max_lag_ns // 2
+
+    def give_up_stalled(self, t_ns: int, now_s: float) -> list[str]:
+        """Drop and return the recorders that hold period ``t_ns`` back and have been silent
+        for ``stall_timeout_s`` (call while waiting; one that has caught up is never dropped)."""
+        half = self.max_lag_ns // 2
+        stalled = [n for n, t in self.reported_at_s.items()
+                   if now_s - t > self.stall_timeout_s and t_ns - self.recorded_ns[n] > half]
+        for n in stalled:
+            self.given_up.add(n)
+            del self.recorded_ns[n]
+            del self.reported_at_s[n]
+        if stalled:
+            self._floor_ns = min(self.recorded_ns.values()) if self.recorded_ns else None
+        return stalled
+
+    def lag_s(self, t_ns: int) -> float:
+        """How far ``t_ns`` is ahead of the slowest recorder [s] (0 if none reported)."""
+        return 0.0 if self._floor_ns is None else max(0, t_ns - self._floor_ns) * 1e-9

@@ -33,6 +33,14 @@ matched it with our reader, and messages sent in between are never recorded
 (volatile QoS); the simulator therefore starts only once this status covers
 every publisher it sees (``bbh_sim`` ``wait_for_recorder``).
 
+Progress: after each batch (at most every ``PROGRESS_INTERVAL_S`` of wall
+time, and only when it moved) the node publishes ``DiagnosticStatus`` on
+``/bbh/recorder/progress`` (reliable, volatile): its name and one
+``KeyValue`` ``recorded_sim_time_ns``, the stamp of the newest message it has
+written.  The lock-step simulator waits for the slowest recorder when it runs
+more than ``recorder_max_lag_s`` ahead of it, so the recorder's queues never
+overflow (``bbh_sim``; :class:`bbh_tools.node_support.RecorderBackPressure`).
+
 Missing periods: every ``bbh_msgs`` message that carries a ``period_index``
 (:data:`PERIOD_INDEXED_TYPES`) is checked against the previous one of its
 topic.  Periods skipped in between (lost in DDS before the recorder read them,
@@ -66,15 +74,18 @@ from rclpy.signals import SignalHandlerOptions
 from bbh_core.params import ParamSpec, ParamsError, is_robot_key, validate
 from bbh_tools import wire
 from bbh_tools.bag import STORAGE_IDS, BagError, SegmentedBagWriter, typestore_for_bbh
-from bbh_tools.node_support import (LOCKSTEP_DEPTH, TOPIC_RECORDER_STATUS, LoopbackRequiredError,
-                                    declare_schema, fatal, latched_qos, make_executor,
-                                    reject_unknown_overrides, require_localhost_discovery)
+from bbh_tools.node_support import (LOCKSTEP_DEPTH, RECORDER_PROGRESS_KEY,
+                                    TOPIC_RECORDER_PROGRESS, TOPIC_RECORDER_STATUS,
+                                    LoopbackRequiredError, declare_schema, fatal, latched_qos,
+                                    make_executor, reject_unknown_overrides,
+                                    require_localhost_discovery)
 
 NODE_NAME = 'bbh_recorder'
 DRAIN_QUIET_S = 0.3     # stop draining after this long without a message [s]
 DRAIN_MAX_S = 5.0       # never drain longer than this [s]
 SPIN_TIMEOUT_S = 0.02       # idle wake-up: bounds signal latency and the idle flush delay
 STATUS_POLL_S = 0.05        # wall time between checks of the matched publisher counts
+PROGRESS_INTERVAL_S = 0.02  # wall time between progress reports, at most [s]
 _TYPE_RE = re.compile(r'^[A-Za-z][A-Za-z0-9_]*/msg/[A-Za-z][A-Za-z0-9_]*$')
 CLOCK_TOPIC = '/clock'
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
@@ -215,6 +226,14 @@ class RecorderNode(Node):
                                                  latched_qos())
         self._matched: tuple[int, ...] | None = None
         self._next_status_poll = 0.0
+        self._progress_pub = self.create_publisher(DiagnosticStatus, TOPIC_RECORDER_PROGRESS, 10)
+        self._progress_msg = DiagnosticStatus(level=DiagnosticStatus.OK,
+                                              name=self.get_fully_qualified_name(),
+                                              message='sim time recorded up to')
+        self._progress_kv = KeyValue(key=RECORDER_PROGRESS_KEY, value='0')
+        self._progress_msg.values = [self._progress_kv]
+        self._progress_ns: int | None = None
+        self._next_progress = 0.0
         try:
             for (topic, msgtype), cls in zip(pairs, classes):
                 resolved = self.resolve_topic_name(topic)   # namespace and remapping applied
@@ -252,6 +271,26 @@ class RecorderNode(Node):
                                   hardware_id=str(self._writer.out_dir))
         status.values = [KeyValue(key=t, value=str(n)) for t, n in matched.items()]
         self._status_pub.publish(status)
+
+    def recorded_time_ns(self) -> int:
+        """Stamp [ns] of the newest message written: sim time of the recorded /clock, else the
+        node clock."""
+        if self._clock_topic is not None:
+            return self._sim_time_ns
+        return self._clock.now().nanoseconds
+
+    def publish_progress_if_due(self) -> None:
+        """Report the recorded sim time when it moved (at most every PROGRESS_INTERVAL_S)."""
+        now = time.monotonic()
+        if now < self._next_progress:
+            return
+        t_ns = self.recorded_time_ns()
+        if t_ns == self._progress_ns:
+            return
+        self._next_progress = now + PROGRESS_INTERVAL_S
+        self._progress_ns = t_ns
+        self._progress_kv.value = str(t_ns)
+        self._progress_pub.publish(self._progress_msg)
 
     # ------------------------------------------------------------------ recording
 
@@ -346,6 +385,7 @@ class RecorderNode(Node):
                     self._take_batch(executor)
                 else:
                     executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+                self.publish_progress_if_due()
                 self._writer.flush_if_due()
                 self.publish_status_if_changed()
             # drain: write what DDS delivers after the stop request, until it goes quiet

@@ -85,3 +85,45 @@ def test_recorder_reports_missing_periods(tmp_path):
         rclpy.try_shutdown()
     data = read_recording(out, topics=['/bbh/daq/command'])
     assert [m.period_index for _, m in data['/bbh/daq/command']] == sent
+
+
+def test_back_pressure_waits_for_the_slowest_recorder_with_hysteresis():
+    from bbh_tools.node_support import RecorderBackPressure
+    ms = 1_000_000
+    bp = RecorderBackPressure(max_lag_ns=100 * ms, stall_timeout_s=5.0)
+    assert not bp.must_wait(10_000 * ms)             # no recorder reported: never waits
+    bp.report('/a', 50 * ms, now_s=0.0)
+    bp.report('/b', 20 * ms, now_s=0.0)
+    assert not bp.must_wait(120 * ms)                # 100 ms ahead of /b: still allowed
+    assert bp.must_wait(121 * ms)
+    assert bp.lag_s(121 * ms) == pytest.approx(0.101)
+    bp.report('/b', 60 * ms, now_s=0.1)              # /b moved on, /a is now the slowest
+    assert not bp.caught_up(121 * ms)                # 71 ms ahead of /a > half the lag
+    bp.report('/a', 80 * ms, now_s=0.1)
+    assert not bp.caught_up(121 * ms)                # 61 ms ahead of /b
+    bp.report('/b', 71 * ms, now_s=0.2)
+    assert bp.caught_up(121 * ms)                    # 50 ms: resumes
+    with pytest.raises(ValueError, match='max_lag_ns=-1'):
+        RecorderBackPressure(-1, 1.0)
+
+
+def test_back_pressure_gives_up_a_silent_lagging_recorder_only():
+    from bbh_tools.node_support import RecorderBackPressure
+    ms = 1_000_000
+    bp = RecorderBackPressure(max_lag_ns=100 * ms, stall_timeout_s=5.0)
+    bp.report('/slow', 0, now_s=0.0)
+    bp.report('/idle', 500 * ms, now_s=0.0)          # up to date, silent because nothing new
+    assert bp.must_wait(500 * ms)
+    assert bp.give_up_stalled(500 * ms, now_s=4.0) == []
+    assert bp.give_up_stalled(500 * ms, now_s=6.0) == ['/slow']
+    assert bp.caught_up(500 * ms) and not bp.must_wait(500 * ms)
+    bp.report('/slow', 10 * ms, now_s=7.0)           # a given-up recorder is not waited for again
+    assert not bp.must_wait(500 * ms)
+    assert bp.give_up_stalled(500 * ms, now_s=60.0) == []   # /idle has caught up: kept
+
+
+def test_back_pressure_off_never_waits():
+    from bbh_tools.node_support import RecorderBackPressure
+    bp = RecorderBackPressure(0, 1.0)
+    bp.report('/a', 0, now_s=0.0)
+    assert not bp.must_wait(10 ** 12)
