@@ -173,10 +173,12 @@ def test_dither_reduces_the_valve_hysteresis_tracking_error(bbh2, bbh2_standing)
 
     Without dither the 0.2 A backlash (Fig 3.16) and the integral action give the
     stick-and-jump hunting of Fig 4.9.  Measured mean |error| in the settled part of each
-    half period: 0.28 mm without dither, 0.29 mm with 10% dither, 0.024 mm with 15%.
-    The thesis' 10% (0.1 A) equals the backlash half-width; sampled at 1 kHz the 120 Hz
-    sine reaches only 93% of its amplitude, so in this model it cannot drag the backlash
-    output across the dead band - a slightly larger dither does.
+    half period: 0.289 mm without dither, 0.275 mm with 10% dither, 0.024 mm with 15%
+    (2026-12-17; an earlier revision gave 0.28 / 0.29 mm, so the 10% figure is not asserted).
+    The thesis' 10% (1 V, 0.1 A) is the backlash half-width u_w / 2, so its 0.2 A peak to
+    peak only just fills the 0.2 A dead band and hardly moves the spool; a slightly larger
+    dither does.  (The valve datasheet's hysteresis, Table 3.2, is < 0.12 A, against which
+    10% would work; the model keeps Table 3.11's u_w = 0.2 A.)
     """
     demands = [rr.square(0.0, 0.002, 0.5, 0.5)] * 2 + [rr.constant(0.0)]
     errors = {}
