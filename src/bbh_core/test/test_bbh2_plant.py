@@ -26,7 +26,8 @@ def test_energy_is_conserved_without_dissipation(bbh2_values):
     """Dropped onto the ground, valves closed, every damper and friction off: drift < 0.5%.
 
     Measured at 125 us steps: 2.4 mJ worst drift against 2.2 J of peak kinetic energy over 5 s
-    (0.11%); at the configured 250 us, 20 mJ (0.9%), falling about 8x per halving.
+    (0.11%); at the configured 250 us, 20 mJ (0.9%), falling about 8x per halving.  The
+    stiff toe-on-ground contact sets it: k_y = 2.5e4 N/m instead of 1e5 gives 0.12% at 250 us.
     """
     values = dict(bbh2_values)
     for s in ('left_spring', 'right_spring'):
