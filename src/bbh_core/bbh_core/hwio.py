@@ -68,6 +68,9 @@ class HwIo:
         self.measured: MeasuredState | None = None
         self.joint_angles_rad = np.zeros(len(config.encoder_channels))
         self.last_drive = np.zeros(len(self.names))
+        # Load the compiled DAC kernel now: its first call in a process costs about 1 s
+        # (numba's cache and CPU target), which would otherwise stall the first 1 kHz period.
+        self.calibration.drive_to_outputs_v(np.zeros(len(self.names)), 0.0)
 
     def on_sample(self, period_index: int, analog_in_v, encoder_counts) -> MeasuredState:
         """Convert one DAQ sample to SI and check the sensors (may latch a fault)."""
