@@ -302,11 +302,13 @@ def bench_graph(install_dir: pathlib.Path, params_file: pathlib.Path, duration_s
     chain_cpu = cpu.get('hw', float('nan')) + cpu.get('controller', float('nan'))
     return {
         'executor': executor, 'periods': n, 'sim_s': t['sim_s'], 'wall_s': t['wall_s'],
+        'recorder_waits': t.get('recorder_waits', 0),
         'real_time_factor': t['sim_s'] / t['wall_s'], 'missed_commands': t['missed_commands'],
         'sim_us': {'plant_integration': per(t['integrate_s']),
                    'snapshot_and_publish_sample': per(t['publish_s']),
                    'publish_clock_truth_markers': per(t['truth_s']),
                    'wait_for_command': per(t['wait_s']),
+                   'wait_for_recorder': per(t.get('recorder_wait_s', 0.0)),
                    'period_total': per(t['wall_s'])},
         'process_cpu_us': cpu,
         'total_cpu_us': sum(cpu.values()),
@@ -363,7 +365,8 @@ def format_report(report: dict[str, Any]) -> str:
         lines += ['', f'ROS graph, lock-step, 4 processes, executor {g["executor"]}: '
                       f'{_fmt(g["real_time_factor"], 2)}x real time '
                       f'({g["sim_s"]:g} s sim in {g["wall_s"]:.2f} s, '
-                      f'{g["missed_commands"]} missed commands)',
+                      f'{g["missed_commands"]} missed commands, '
+                      f'{g["recorder_waits"]} waits for the recorder)',
                   '  simulator, per period [us]:']
         for k, v in g['sim_us'].items():
             lines.append(f'    {k:28s} {_fmt(v):>9s}')
