@@ -19,3 +19,16 @@ def bench_run(tmp_path_factory):
     run_dir = tmp_path_factory.mktemp('bench')
     overlay = f'bbh_sim:\n  ros__parameters:\n    duration_s: {BENCH_DURATION_S}\n'
     return run_bench_graph(INSTALL, BBH1, run_dir, DOMAIN_BENCH, overlay=overlay)
+
+
+def bbh1_estimator_overlay(duration_s: float | None = None,
+                           controller_on_estimate: bool = False) -> str:
+    """Params overlay for BBH1 graphs with the estimator (one telescopic leg, ``leg``):
+    optionally the simulator's ``duration_s`` and the controller on the HopperState."""
+    text = ''
+    if duration_s is not None:
+        text += f'bbh_sim:\n  ros__parameters:\n    duration_s: {duration_s}\n'
+    if controller_on_estimate:
+        text += 'bbh_controller:\n  ros__parameters:\n    input: hopper_state\n'
+    return text + ('bbh_estimator:\n  ros__parameters:\n    estimator:\n'
+                   '      leg_kind: telescopic\n      leg_actuators: [leg]\n')

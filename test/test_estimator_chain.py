@@ -7,24 +7,12 @@ displacement from the accumulator law on the recorded pressures.
 """
 import numpy as np
 
-from conftest import BBH1, INSTALL
+from conftest import BBH1, INSTALL, bbh1_estimator_overlay
 
 DOMAIN_CHAIN = 138          # est helper's domains: 130-139
 DURATION_S = 2.0
 
-OVERLAY = f'''
-bbh_sim:
-  ros__parameters:
-    duration_s: {DURATION_S}
-bbh_controller:
-  ros__parameters:
-    input: hopper_state
-bbh_estimator:
-  ros__parameters:
-    estimator:
-      leg_kind: telescopic
-      leg_actuators: [leg]
-'''
+OVERLAY = bbh1_estimator_overlay(DURATION_S, controller_on_estimate=True)
 
 TOPICS = (('/bbh/hw/state', 'bbh_msgs/msg/HwState'),
           ('/bbh/estimation/hopper_state', 'bbh_msgs/msg/HopperState'),

@@ -21,6 +21,7 @@ setup(
     entry_points={
         'console_scripts': [
             'recorder_node = bbh_tools.recorder_node:main',
+            'player_node = bbh_tools.player_node:main',
             'analyse = bbh_tools.analyse_cli:main',
             'describing_function = bbh_tools.describing_function_cli:main',
             'bench = bbh_tools.bench:main',

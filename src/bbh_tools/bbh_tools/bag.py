@@ -38,7 +38,7 @@ import sqlite3
 import struct
 import time
 from dataclasses import dataclass
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Iterable, Iterator, Mapping, Sequence
 
 import yaml
 from mcap.exceptions import EndOfFile, InvalidMagic, McapError
@@ -55,8 +55,8 @@ from rosbags.typesys.store import Typestore
 __all__ = [
     'BagCorruptError', 'BagError', 'BagNotFoundError', 'BagTypeError', 'BagWriteError',
     'RecordingInUseError', 'RecoveryReport', 'SegmentReport', 'SegmentedBagWriter',
-    'TopicNotFoundError', 'is_recording', 'read_recording', 'recover', 'segment_dirs',
-    'typestore_for_bbh',
+    'TopicNotFoundError', 'is_recording', 'open_raw_messages', 'read_recording', 'recover',
+    'segment_dirs', 'typestore_for_bbh',
 ]
 
 BAG_VERSION = 9                         # rosbag2 metadata version written
@@ -1008,9 +1008,9 @@ class _Decoder:
         return store
 
 
-def _read_bag(bag: pathlib.Path, topics: set[str] | None, decoder: _Decoder,
-              out: dict[str, list[tuple[int, object]]]) -> None:
-    """Append the (timestamp, message) pairs of one bag to ``out`` (topic-keyed)."""
+def _bag_messages(bag: pathlib.Path, topics: set[str] | None) -> Iterator[tuple[Any, int, bytes]]:
+    """(rosbags connection, timestamp_ns, raw CDR) of one bag's messages, in timestamp order;
+    ``topics`` None = all.  Every failure of the storage is a :class:`BagCorruptError`."""
     if not bag.is_dir():
         raise BagNotFoundError(f'bag {str(bag)!r} does not exist')
     if not (bag / 'metadata.yaml').is_file():
@@ -1020,21 +1020,78 @@ def _read_bag(bag: pathlib.Path, topics: set[str] | None, decoder: _Decoder,
     try:
         with Reader(bag) as reader:
             conns = [c for c in reader.connections if topics is None or c.topic in topics]
-            for c in conns:
-                out.setdefault(c.topic, [])
             if not conns:
                 return      # an empty filter would make rosbags return every message
-            stores = {c.id: decoder.store_for(c, bag) for c in conns}
             for conn, ts, raw in reader.messages(connections=conns):
                 current = conn.topic
-                msg = stores[conn.id].deserialize_cdr(raw, conn.msgtype)
-                out[conn.topic].append((ts, msg))
+                yield conn, ts, raw
     except BagError:
         raise
     except Exception as exc:  # rosbags/mcap/sqlite raise assorted errors on corrupt input
         where = f' (topic {current})' if current else ''
         raise BagCorruptError(f'bag {str(bag)!r} is corrupt or unreadable{where}: '
                               f'{type(exc).__name__}: {exc}') from exc
+
+
+def _read_bag(bag: pathlib.Path, topics: set[str] | None, decoder: _Decoder,
+              out: dict[str, list[tuple[int, object]]]) -> None:
+    """Append the (timestamp, message) pairs of one bag to ``out`` (topic-keyed)."""
+    for topic in _bag_topics(bag):
+        if topics is None or topic in topics:
+            out.setdefault(topic, [])
+    stores: dict[int, Typestore] = {}
+    for conn, ts, raw in _bag_messages(bag, topics):
+        store = stores.get(conn.id)
+        if store is None:
+            store = stores[conn.id] = decoder.store_for(conn, bag)
+        try:
+            msg = store.deserialize_cdr(raw, conn.msgtype)
+        except Exception as exc:  # rosbags raises assorted errors on corrupt CDR
+            raise BagCorruptError(f'bag {str(bag)!r} is corrupt or unreadable (topic '
+                                  f'{conn.topic}): {type(exc).__name__}: {exc}') from exc
+        out[conn.topic].append((ts, msg))
+
+
+def _bags_of(root: pathlib.Path, recover_crashed: bool) -> tuple[list[pathlib.Path],
+                                                                  list[tuple[str, str]]]:
+    """The readable bag directories of a recording (or of one bag), in time order, and the
+    (topic, type) pairs its ``recording.yaml`` announces (empty for a plain bag).
+
+    :raises BagNotFoundError, BagCorruptError, RecordingInUseError: as :func:`read_recording`.
+    """
+    if not root.exists():
+        raise BagNotFoundError(f'bag or recording {str(root)!r} does not exist')
+    if not root.is_dir():
+        raise BagNotFoundError(f'{str(root)!r} is not a directory (expected a rosbag2 bag '
+                               'directory or a bbh recording directory)')
+    if (root / 'metadata.yaml').exists():
+        return [root], []
+    if not is_recording(root):
+        raise BagNotFoundError(f'{str(root)!r} is neither a rosbag2 bag (no metadata.yaml) '
+                               f'nor a bbh recording (no {RECORDING_FILE}, no '
+                               f'{SEGMENT_PREFIX}NNNNN directories)')
+    if recover_crashed:
+        recover(root)
+    bags = segment_dirs(root)
+    crashed = [s for s in bags if not (s / 'metadata.yaml').exists()]
+    if crashed:
+        lock = _DirLock(root, create=False)
+        live = not lock.acquire()
+        lock.release()
+        if not live:
+            raise BagCorruptError(
+                f'recording {str(root)!r} has crashed segments without metadata.yaml '
+                f'({", ".join(s.name for s in crashed)}); run recover() or pass '
+                'recover_crashed=True')
+        bags = [s for s in bags if s not in crashed]
+    return bags, _expected_topics(root)
+
+
+def _check_wanted(root: pathlib.Path, wanted: set[str] | None, recorded: Iterable[str]) -> None:
+    missing = sorted(wanted - set(recorded)) if wanted is not None else []
+    if missing:
+        raise TopicNotFoundError(f'{str(root)!r} has no topic {", ".join(missing)} '
+                                 f'(recorded: {", ".join(sorted(recorded)) or "none"})')
 
 
 def read_recording(path: str | os.PathLike[str], topics: Iterable[str] | None = None,
@@ -1056,44 +1113,61 @@ def read_recording(path: str | os.PathLike[str], topics: Iterable[str] | None = 
     """
     root = pathlib.Path(path)
     wanted = None if topics is None else set(topics)
-    if not root.exists():
-        raise BagNotFoundError(f'bag or recording {str(root)!r} does not exist')
-    if not root.is_dir():
-        raise BagNotFoundError(f'{str(root)!r} is not a directory (expected a rosbag2 bag '
-                               'directory or a bbh recording directory)')
+    bags, expected = _bags_of(root, recover_crashed)
     out: dict[str, list[tuple[int, object]]] = {}
+    for topic, _ in expected:
+        if wanted is None or topic in wanted:
+            out.setdefault(topic, [])
     decoder = _Decoder()
-    if (root / 'metadata.yaml').exists():
-        bags = [root]
-    elif is_recording(root):
-        if recover_crashed:
-            recover(root)
-        for topic, _ in _expected_topics(root):
-            if wanted is None or topic in wanted:
-                out.setdefault(topic, [])
-        bags = segment_dirs(root)
-        crashed = [s for s in bags if not (s / 'metadata.yaml').exists()]
-        if crashed:
-            lock = _DirLock(root, create=False)
-            live = not lock.acquire()
-            lock.release()
-            if not live:
-                raise BagCorruptError(
-                    f'recording {str(root)!r} has crashed segments without metadata.yaml '
-                    f'({", ".join(s.name for s in crashed)}); run recover() or pass '
-                    'recover_crashed=True')
-            bags = [s for s in bags if s not in crashed]
-    else:
-        raise BagNotFoundError(f'{str(root)!r} is neither a rosbag2 bag (no metadata.yaml) '
-                               f'nor a bbh recording (no {RECORDING_FILE}, no '
-                               f'{SEGMENT_PREFIX}NNNNN directories)')
     for bag in bags:
         _read_bag(bag, wanted, decoder, out)
-    if wanted is not None:
-        missing = sorted(wanted - set(out))
-        if missing:
-            raise TopicNotFoundError(f'{str(root)!r} has no topic {", ".join(missing)} '
-                                     f'(recorded: {", ".join(sorted(out)) or "none"})')
+    _check_wanted(root, wanted, out)
     for msgs in out.values():
         msgs.sort(key=lambda pair: pair[0])
     return out
+
+
+def _bag_topics(bag: pathlib.Path) -> dict[str, str]:
+    """{topic: type} of one bag, from its metadata."""
+    if not bag.is_dir():
+        raise BagNotFoundError(f'bag {str(bag)!r} does not exist')
+    if not (bag / 'metadata.yaml').is_file():
+        raise BagCorruptError(f'bag {str(bag)!r} has no metadata.yaml (crashed or not a '
+                              'rosbag2 bag; run recover() on its recording)')
+    try:
+        with Reader(bag) as reader:
+            return {c.topic: c.msgtype for c in reader.connections}
+    except Exception as exc:  # rosbags raises assorted errors on corrupt metadata
+        raise BagCorruptError(f'bag {str(bag)!r} is corrupt or unreadable: '
+                              f'{type(exc).__name__}: {exc}') from exc
+
+
+def _raw_messages(bags: list[pathlib.Path], wanted: set[str] | None) -> Iterator[
+        tuple[int, str, bytes]]:
+    for bag in bags:
+        for conn, ts, raw in _bag_messages(bag, wanted):
+            yield ts, conn.topic, bytes(raw)
+
+
+def open_raw_messages(path: str | os.PathLike[str], topics: Iterable[str] | None = None,
+                      recover_crashed: bool = True
+                      ) -> tuple[dict[str, str], Iterator[tuple[int, str, bytes]]]:
+    """The topics of a recording (or bag) and its messages as serialised CDR, streamed.
+
+    :returns: ``({topic: msgtype}, iterator of (timestamp_ns, topic, raw CDR bytes))``:
+        segment by segment, each in timestamp order (what a player republishes).
+        The iterator reads lazily, one segment at a time, and raises
+        :class:`BagCorruptError` when it meets unreadable data.
+    :raises BagNotFoundError, TopicNotFoundError, BagCorruptError, RecordingInUseError:
+        as :func:`read_recording`, for what can be checked before reading messages.
+    """
+    root = pathlib.Path(path)
+    wanted = None if topics is None else set(topics)
+    bags, expected = _bags_of(root, recover_crashed)
+    types = dict(expected)
+    for bag in bags:
+        types.update(_bag_topics(bag))
+    _check_wanted(root, wanted, types)
+    if wanted is not None:
+        types = {t: ty for t, ty in types.items() if t in wanted}
+    return types, _raw_messages(bags, wanted)

@@ -23,6 +23,7 @@ EXECUTABLES = {
     'controller': ('bbh_control', 'controller_node'),
     'estimator': ('bbh_control', 'estimator_node'),
     'recorder': ('bbh_tools', 'recorder_node'),
+    'player': ('bbh_tools', 'player_node'),
 }
 
 #: Topics the recorder stores for a bench run: (topic, type).
@@ -52,7 +53,7 @@ class GraphError(RuntimeError):
 #: ROS node name of each role; ``-p`` overrides are node-qualified with it, because
 #: rcl gives a node's own params-file section precedence over a plain ``-p key:=value``.
 NODE_NAMES = {'sim': 'bbh_sim', 'hw': 'bbh_hw', 'controller': 'bbh_controller',
-              'estimator': 'bbh_estimator', 'recorder': 'bbh_recorder'}
+              'estimator': 'bbh_estimator', 'recorder': 'bbh_recorder', 'player': 'bbh_player'}
 
 
 def executable_path(install_dir: pathlib.Path, role: str) -> pathlib.Path:

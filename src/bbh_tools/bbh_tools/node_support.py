@@ -133,6 +133,29 @@ def reject_unknown_overrides(node, allowed: Iterable[str]) -> None:
                           f'{node.get_name()!r} (unknown keys: {", ".join(unknown)})')
 
 
+def declare_tool_schema(node, specs: Iterable[ParamSpec]) -> dict[str, Any]:
+    """Declare and validate the schema of a tool node (recorder, player).
+
+    Such a node is started with the robot's params file like every node, so the
+    robot's keys are accepted (and ignored); any other unknown key is an error.
+
+    :raises ParamsError: naming the unknown or invalid parameter.
+    """
+    from bbh_core.params import is_robot_key, validate
+    specs = list(specs)
+    robot_keys = [k for k in node._parameter_overrides if is_robot_key(k)]
+    reject_unknown_overrides(node, [s.name for s in specs] + robot_keys)
+    return validate(declare_schema(node, specs), specs)
+
+
+def stop_on_signals(request_stop) -> None:
+    """Make SIGINT and SIGTERM call ``request_stop`` (a flag the node's loop checks) instead
+    of raising KeyboardInterrupt at any bytecode, e.g. in the middle of writing a bag."""
+    import signal
+    signal.signal(signal.SIGINT, request_stop)
+    signal.signal(signal.SIGTERM, request_stop)
+
+
 def fatal(message: str, code: int = 2) -> None:
     """Print a start-up error the way every bbh node does, and exit non-zero."""
     print(f'[bbh] error: {message}', file=sys.stderr, flush=True)

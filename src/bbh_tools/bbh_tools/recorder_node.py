@@ -57,7 +57,6 @@ from __future__ import annotations
 import importlib
 import os
 import re
-import signal
 import struct
 import time
 from types import FrameType
@@ -68,17 +67,16 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from bbh_core.params import ParamSpec, ParamsError, is_robot_key, validate
+from bbh_core.params import ParamSpec, ParamsError
 from bbh_tools import wire
 from bbh_tools.bag import STORAGE_IDS, BagError, SegmentedBagWriter, typestore_for_bbh
 from bbh_tools.node_support import (LOCKSTEP_DEPTH, RECORDER_PROGRESS_KEY,
                                     TOPIC_RECORDER_PROGRESS, TOPIC_RECORDER_STATUS,
-                                    LoopbackRequiredError, declare_schema, fatal, latched_qos,
-                                    make_executor, reject_unknown_overrides,
-                                    require_localhost_discovery)
+                                    LoopbackRequiredError, declare_tool_schema, fatal,
+                                    latched_qos, lockstep_qos, make_executor,
+                                    require_localhost_discovery, stop_on_signals)
 
 NODE_NAME = 'bbh_recorder'
 DRAIN_QUIET_S = 0.3     # stop draining after this long without a message [s]
@@ -170,7 +168,7 @@ def parse_topic_specs(entries: list[str]) -> list[tuple[str, str]]:
     return pairs
 
 
-def _message_class(msgtype: str, key: str) -> type:
+def message_class(msgtype: str, key: str) -> type:
     """Import the rclpy message class for ``pkg/msg/Type``."""
     pkg, _, name = msgtype.split('/')
     try:
@@ -185,9 +183,7 @@ class RecorderNode(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        robot_keys = [k for k in self._parameter_overrides if is_robot_key(k)]
-        reject_unknown_overrides(self, [s.name for s in RECORDER_SPECS] + robot_keys)
-        values = validate(declare_schema(self, RECORDER_SPECS), RECORDER_SPECS)
+        values = declare_tool_schema(self, RECORDER_SPECS)
         pairs = parse_topic_specs(list(values['topics']))
         typestore = typestore_for_bbh()
         classes = []
@@ -195,7 +191,7 @@ class RecorderNode(Node):
             if msgtype not in typestore.fielddefs:
                 raise ParamsError(f'topics[{i}]', f'type {msgtype} is not known to the bag '
                                                   'typestore (Jazzy + bbh_msgs)')
-            classes.append(_message_class(msgtype, f'topics[{i}]'))
+            classes.append(message_class(msgtype, f'topics[{i}]'))
 
         self._stop_requested = False
         self._batch_interval_s = values['batch_interval_s']
@@ -217,9 +213,7 @@ class RecorderNode(Node):
             values['output_dir'], storage_id=values['storage_id'],
             segment_duration_ns=round(values['segment_duration_s'] * 1e9),
             typestore=typestore, flush_interval_ns=round(values['flush_interval_s'] * 1e9))
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=values['qos_depth'],
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE)
+        qos = lockstep_qos(values['qos_depth'])
         self._subscriptions_by_topic: dict[str, Any] = {}
         # before the subscriptions: whoever sees them in the graph also sees the status
         self._status_pub = self.create_publisher(DiagnosticStatus, TOPIC_RECORDER_STATUS,
@@ -485,8 +479,7 @@ def main(args: list[str] | None = None) -> None:
     close_error: str | None = None
     try:
         node = RecorderNode()
-        signal.signal(signal.SIGINT, node.request_stop)
-        signal.signal(signal.SIGTERM, node.request_stop)
+        stop_on_signals(node.request_stop)
         node.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
