@@ -133,6 +133,43 @@ def test_round_trip(tmp_path, ts, storage_id):
 
 
 @pytest.mark.parametrize('storage_id', STORAGES)
+def test_raw_messages_stream_the_recorded_bytes_in_order(tmp_path, ts, storage_id):
+    """What the player republishes: every segment in turn, timestamp order, the exact CDR."""
+    out = tmp_path / 'rec'
+    _write_sample_recording(ts, out, storage_id)       # 300 periods in 3 segments
+    assert len(bag.segment_dirs(out)) == 3
+    types, messages = bag.open_raw_messages(out)
+    assert types == {'/bbh/daq/sample': 'bbh_msgs/msg/DaqSample',
+                     '/bbh/hw/state': 'bbh_msgs/msg/HwState', '/chatter': 'std_msgs/msg/String'}
+    got = list(messages)
+    assert len(got) == 630
+    assert [t for t, _, _ in got] == sorted(t for t, _, _ in got)
+    daq = [(t, raw) for t, topic, raw in got if topic == '/bbh/daq/sample']
+    assert [t for t, _ in daq] == [k * 1_000_000 for k in range(300)]
+    assert all(raw == _cdr(ts, _daq(ts, k)) for k, (_, raw) in enumerate(daq))
+    types, messages = bag.open_raw_messages(out, ['/chatter'])
+    assert list(types) == ['/chatter'] and len(list(messages)) == 30
+    with pytest.raises(bag.TopicNotFoundError, match='/nope'):
+        bag.open_raw_messages(out, ['/nope'])
+    one = bag.segment_dirs(out)[1]                       # a plain rosbag2 bag directory
+    types, messages = bag.open_raw_messages(one, ['/bbh/daq/sample'])
+    assert [t for t, _, _ in messages] == [k * 1_000_000 for k in range(100, 200)]
+
+
+def test_raw_messages_of_corrupt_or_missing_storage(tmp_path, ts):
+    out = tmp_path / 'rec'
+    _write_sample_recording(ts, out, 'mcap', periods=150)
+    with pytest.raises(bag.BagNotFoundError, match='does not exist'):
+        bag.open_raw_messages(tmp_path / 'none')
+    seg = bag.segment_dirs(out)[1]
+    storage = seg / f'{seg.name}.mcap'
+    storage.write_bytes(np.random.default_rng(2).bytes(storage.stat().st_size))
+    with pytest.raises(bag.BagCorruptError, match=str(seg)):
+        _, messages = bag.open_raw_messages(out)
+        list(messages)
+
+
+@pytest.mark.parametrize('storage_id', STORAGES)
 def test_segments_are_self_describing_bags(tmp_path, ts, storage_id):
     """Each segment opens with rosbags' own Reader, and AnyReader decodes it from the
     definitions stored in the bag alone (no typestore given)."""
