@@ -34,3 +34,11 @@ def test_bbh_node_runs_an_installed_executable_like_ros2_run():
     bad = subprocess.run([str(REPO / 'bbh'), 'node', 'no_such_pkg', 'x'],
                          capture_output=True, text=True, timeout=300)
     assert bad.returncode == 2 and "'no_such_pkg' is not in the install" in bad.stderr
+
+
+def test_bbh_play_names_a_missing_recording():
+    import subprocess
+    from conftest import REPO
+    bad = subprocess.run([str(REPO / 'bbh'), 'play', '/no/such/recording'], capture_output=True,
+                         text=True, timeout=300)
+    assert bad.returncode == 2 and "'/no/such/recording' does not exist" in bad.stderr
