@@ -4,14 +4,15 @@ A 1.5 s BBH1 estimator chain (sim, hw, estimator, controller, recorder) is
 recorded once.  Then:
 
 * the recorded ``/clock`` and ``/bbh/hw/state`` are played, as fast as DDS
-  takes them, into a fresh estimator node whose output is recorded again: the
+  takes them and in lock-step playback (each hw state once the estimator
+  answered the one before), into a fresh estimator node whose output is recorded again: the
   replayed HopperState stream equals the original one byte for byte (the
   estimator is deterministic and the player republishes the recorded CDR);
 * ``/bbh/daq/sample`` is played at rate 2 into a subscriber of this process:
   every message arrives, in order, byte for byte, and the playback takes at
   least the recorded span over the rate (pacing by recorded time);
 * a corrupt recording, a missing one and an unknown topic stop the player
-  with an error naming them.
+  with an error naming them; so does a lock-step consumer that never answers.
 
 ROS_DOMAIN_ID 168.
 """
@@ -65,7 +66,9 @@ def _wait_for_recorder_match(probe, topic, timeout_s=30.0):
         time.sleep(0.05)
 
 
-def test_replaying_hw_state_into_a_fresh_estimator_reproduces_its_output(recording, tmp_path):
+@pytest.mark.parametrize('mode', ['rate0', 'lockstep'])
+def test_replaying_hw_state_into_a_fresh_estimator_reproduces_its_output(recording, tmp_path,
+                                                                         mode):
     from bbh_tools.graph import Graph, topics_parameter
     original = _raw(recording, HOPPER)
     assert len(original) >= DURATION_S / 1e-3
@@ -80,9 +83,13 @@ def test_replaying_hw_state_into_a_fresh_estimator_reproduces_its_output(recordi
                 [('/clock', 'rosgraph_msgs/msg/Clock'), (HOPPER, 'bbh_msgs/msg/HopperState')])})
             graph.start('estimator')
             _wait_for_recorder_match(probe, HOPPER)
-            graph.start('player', {'input': str(recording), 'rate': '0.0',
-                                   'topics': '["/clock","/bbh/hw/state"]',
-                                   'wait_for_subscribers': '["/bbh/hw/state=1","/clock=2"]'})
+            params = {'input': str(recording), 'rate': '0.0',
+                      'topics': '["/clock","/bbh/hw/state"]',
+                      'wait_for_subscribers': '["/bbh/hw/state=1","/clock=2"]'}
+            if mode == 'lockstep':
+                params.update({'lockstep_topic': '/bbh/hw/state', 'await_topic': HOPPER,
+                               'await_type': 'bbh_msgs/msg/HopperState'})
+            graph.start('player', params)
             assert graph.wait('player', 120) == 0, graph.log('player')[-2000:]
             time.sleep(1.0)                 # the recorder takes what is still in flight
     finally:
@@ -148,3 +155,8 @@ def test_bad_recordings_and_topics_are_named(recording, tmp_path):
     bad = run(f'input:={corrupt}', 'rate:=0.0')
     assert bad.returncode == 2, bad.stderr[-2000:]
     assert 'corrupt' in bad.stderr and str(corrupt) in bad.stderr
+    half = run(f'input:={recording}', 'lockstep_topic:=/bbh/hw/state')
+    assert half.returncode == 2 and 'await_topic' in half.stderr
+    silent = run(f'input:={recording}', 'lockstep_topic:=/bbh/hw/state', 'startup_timeout_s:=2.0',
+                 'await_topic:=/nobody/answers', 'await_type:=bbh_msgs/msg/HopperState')
+    assert silent.returncode == 2 and 'a publisher of /nobody/answers' in silent.stderr

@@ -25,6 +25,21 @@ Parameters (node section ``bbh_player``):
 ``startup_settle_s``      float  wall pause once they are matched [s] (default 0.5)
 ``qos_depth``             int    reliable keep-last depth of every publisher (default
                                  as the lock-step writers)
+``lockstep_topic``        str    lock-step playback: a played topic whose messages each get
+                                 one answer on ``await_topic`` (e.g. ``/bbh/hw/state``)
+``await_topic``           str    the consumer's output topic (e.g. the estimator's
+                                 ``/bbh/estimation/hopper_state``) ...
+``await_type``            str    ... and its type (``bbh_msgs/msg/HopperState``)
+``await_timeout_s``       float  wall time to wait for one answer before giving up [s]
+
+Lock-step playback (``lockstep_topic`` set) publishes the n-th message of
+``lockstep_topic`` only once ``await_topic`` has delivered n - 1 messages,
+i.e. once the consumer has answered everything before it; the other topics
+keep their recorded order around it.  So a node run again on recorded data
+sees every message, as fast as it can take them, however long the recording
+(``rate`` is then ignored); without it, ``rate`` 0 can outrun a slow
+consumer by more than its queue.  No answer within ``await_timeout_s`` stops
+the playback with an error naming the topic and the message count.
 
 Before exiting, the player waits (up to ``ACK_TIMEOUT_S``) until every reader
 has acknowledged what it was sent, then logs how many messages of which
@@ -50,8 +65,8 @@ from rclpy.signals import SignalHandlerOptions
 from bbh_core.params import ParamSpec, ParamsError
 from bbh_tools.bag import BagError, open_raw_messages
 from bbh_tools.node_support import (LOCKSTEP_DEPTH, LoopbackRequiredError, declare_tool_schema,
-                                    fatal, lockstep_qos, require_localhost_discovery,
-                                    stop_on_signals)
+                                    fatal, lockstep_qos, make_executor,
+                                    require_localhost_discovery, stop_on_signals)
 from bbh_tools.recorder_node import message_class
 
 NODE_NAME = 'bbh_player'
@@ -73,7 +88,20 @@ PLAYER_SPECS: tuple[ParamSpec, ...] = (
               default=0.5, minimum=0.0),
     ParamSpec('qos_depth', 'int', 'keep-last depth of each reliable publisher [messages]',
               default=LOCKSTEP_DEPTH, minimum=1),
+    ParamSpec('lockstep_topic', 'str', 'lock-step playback: the played topic each of whose '
+              'messages waits for the answer to the one before on await_topic; empty = off',
+              default=''),
+    ParamSpec('await_topic', 'str', 'lock-step playback: the consumer\'s answer topic',
+              default=''),
+    ParamSpec('await_type', 'str', 'lock-step playback: type of await_topic, pkg/msg/Type',
+              default=''),
+    ParamSpec('await_timeout_s', 'float', 'lock-step playback: wall-clock wait for one '
+              'answer [s]', default=10.0, minimum=0.0, exclusive_minimum=True),
 )
+
+
+class AnswerTimeoutError(RuntimeError):
+    """Lock-step playback: the consumer did not answer within await_timeout_s."""
 
 
 class PlayerNode(Node):
@@ -105,16 +133,51 @@ class PlayerNode(Node):
             self.publishers_by_topic[topic] = self.create_publisher(
                 message_class(msgtype, 'input'), topic, qos)
         self.played: dict[str, int] = {t: 0 for t in self.types}
+        self.lockstep_topic = values['lockstep_topic']
+        self.await_topic = values['await_topic']
+        self.await_timeout_s = values['await_timeout_s']
+        self.answers = 0
+        self._executor = None
+        if self.lockstep_topic:
+            if self.lockstep_topic not in self.types:
+                raise ParamsError('lockstep_topic', f'{self.lockstep_topic!r} is not played '
+                                  f'(playing: {", ".join(sorted(self.types))})')
+            if not self.await_topic or not values['await_type']:
+                raise ParamsError('await_topic', 'lock-step playback needs await_topic and '
+                                  'await_type (the consumer\'s answer topic and its type)')
+            self._await_sub = self.create_subscription(
+                message_class(values['await_type'], 'await_type'), self.await_topic,
+                self._on_answer, qos, raw=True)
+            self._executor = make_executor()
+            self._executor.add_node(self)
         self._stop_requested = False
-        self.get_logger().info(f'playing {values["input"]} at rate {self.rate:g}: '
+        pace = (f'lock-step ({self.lockstep_topic} -> {self.await_topic})' if self.lockstep_topic
+                else f'at rate {self.rate:g}')
+        self.get_logger().info(f'playing {values["input"]} {pace}: '
                                + ', '.join(f'{t} ({ty})' for t, ty in sorted(self.types.items())))
+
+    def _on_answer(self, _raw: bytes) -> None:
+        self.answers += 1
+
+    def _await_answers(self, count: int) -> None:
+        """Spin until ``count`` answers have arrived on ``await_topic``."""
+        deadline = time.monotonic() + self.await_timeout_s
+        while self.answers < count and not self._stop_requested:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0.0:
+                raise AnswerTimeoutError(
+                    f'lock-step playback: {self.await_topic} answered {self.answers} of the '
+                    f'{count} {self.lockstep_topic} messages played within '
+                    f'{self.await_timeout_s} s')
+            self._executor.spin_once(timeout_sec=min(remaining, MAX_SLEEP_S))
 
     def request_stop(self, signum: int | None = None, _frame: FrameType | None = None) -> None:
         """Signal handler: stop between messages."""
         self._stop_requested = True
 
     def wait_for_subscribers(self) -> None:
-        """Block until every ``wait_for_subscribers`` entry is DDS-matched.
+        """Block until every ``wait_for_subscribers`` entry (and, in lock-step playback, a
+        publisher of ``await_topic``) is DDS-matched.
 
         :raises TimeoutError: naming what is missing after startup_timeout_s.
         """
@@ -123,6 +186,8 @@ class PlayerNode(Node):
             missing = [f'{t} ({self.publishers_by_topic[t].get_subscription_count()}/{c})'
                        for t, c in self.wait_for
                        if self.publishers_by_topic[t].get_subscription_count() < c]
+            if self.lockstep_topic and self._await_sub.get_publisher_count() < 1:
+                missing.append(f'a publisher of {self.await_topic}')
             if not missing:
                 break
             if self._stop_requested:
@@ -149,7 +214,9 @@ class PlayerNode(Node):
                 wall0 = time.monotonic()
             if stamp_ns - first_ns < self.start_offset_ns:
                 continue
-            if self.rate > 0.0:
+            if topic == self.lockstep_topic:
+                self._await_answers(played[topic])
+            elif self.rate > 0.0 and not self.lockstep_topic:
                 target = wall0 + (stamp_ns - first_ns - self.start_offset_ns) * 1e-9 / self.rate
                 while not self._stop_requested:
                     delay = target - time.monotonic()
@@ -159,7 +226,16 @@ class PlayerNode(Node):
             publish[topic](raw)
             played[topic] += 1
             n += 1
+        if self.lockstep_topic and not self._stop_requested:
+            self._await_answers(played[self.lockstep_topic])
         return n
+
+    def destroy_node(self) -> None:
+        if self._executor is not None:
+            self._executor.remove_node(self)
+            self._executor.shutdown()
+            self._executor = None
+        super().destroy_node()
 
     def wait_for_acks(self) -> None:
         for topic, pub in self.publishers_by_topic.items():
@@ -184,14 +260,16 @@ def main(args: list[str] | None = None) -> None:
         t0 = time.monotonic()
         try:
             n = node.play()
+            t_played = time.monotonic()
         finally:
             node.wait_for_acks()
         node.get_logger().info(
-            f'played {n} messages in {time.monotonic() - t0:.3f} s: '
+            f'played {n} messages in {t_played - t0:.3f} s (all acknowledged '
+            f'{time.monotonic() - t_played:.3f} s later): '
             + ', '.join(f'{t} {c}' for t, c in sorted(node.played.items())))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ParamsError, BagError, TimeoutError) as exc:
+    except (ParamsError, BagError, TimeoutError, AnswerTimeoutError) as exc:
         error = str(exc)
     finally:
         if node is not None:
