@@ -3,7 +3,7 @@
   Fast DDS profile every bbh node loads (FASTRTPS_DEFAULT_PROFILES_FILE, set by
   bbh_tools.node_support.use_dds_profile() and bbh_tools.graph.node_environment()).
 
-  Only the default DataWriter times are changed.  No participant or transport
+  Only the default DataWriter times are changed (NACK suppression, heartbeat period).  No participant or transport
   setting is made here: rmw_fastrtps still applies ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
   (loopback only, also inside `unshare -n`), and the ROS QoS of each topic
   (reliable, keep-last, depth) still comes from the node.
@@ -20,6 +20,14 @@
   to 10 ms later.  Over shared memory on loopback no sample was lost in the
   lock-step runs, and the recorder's 10000-deep reliable queues cover 10 ms many
   times over.
+
+  heartbeatPeriod: 100 ms instead of Fast DDS's 3 s.  A reliable reader
+  acknowledges on a heartbeat, so a writer that waits for every reader's
+  acknowledgement before exiting (the simulator's and the player's
+  wait_for_all_acked) waited 1.6-2.9 s for it; with 100 ms, 0.05-0.06 s
+  (test_player.py's runs).  Bench graph, 3 alternating pairs at a slow hour:
+  real-time factor 0.66 / 0.72 / 0.80 with 3 s against 0.70 / 0.78 / 0.75 with
+  100 ms (noise), each whole run 1-2 s shorter.
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
@@ -29,6 +37,10 @@
           <sec>0</sec>
           <nanosec>10000000</nanosec>
         </nackSupressionDuration>
+        <heartbeatPeriod>
+          <sec>0</sec>
+          <nanosec>100000000</nanosec>
+        </heartbeatPeriod>
       </times>
     </data_writer>
   </profiles>
