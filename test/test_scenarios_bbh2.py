@@ -73,6 +73,10 @@ def _check_lockstep_chain(run):
         assert min(per) == 0, (topic, min(per))
         assert sorted(per) == list(range(n)), topic
         assert all(len(per[k]) == 1 for k in range(1, n)), topic
+    # /clock is recorded too (./bbh play drives sim-time nodes from it): k dt for every period
+    clock_ns = sorted({m.clock.sec * 10 ** 9 + m.clock.nanosec
+                       for _, m in read_recording(run['bag'], topics=['/clock'])['/clock']})
+    assert clock_ns == [k * 10 ** 6 for k in range(n)], clock_ns[:5]
 
 
 def _check_estimator(run):

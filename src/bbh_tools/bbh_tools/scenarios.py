@@ -31,8 +31,10 @@ from .graph import BENCH_TOPICS, BENCH_WAIT_FOR
 
 SCENARIO_DIR = pathlib.Path('config') / 'scenarios'
 
-#: Topics of a BBH2 run through the estimator chain: (topic, type).
+#: Topics of a BBH2 run through the estimator chain: (topic, type).  ``/clock`` is recorded
+#: so that ``./bbh play`` of a scenario run can drive nodes on sim time.
 HOPPER_TOPICS = (
+    ('/clock', 'rosgraph_msgs/msg/Clock'),
     ('/bbh/hw/state', 'bbh_msgs/msg/HwState'),
     ('/bbh/estimation/hopper_state', 'bbh_msgs/msg/HopperState'),
     ('/bbh/control/valve_command', 'bbh_msgs/msg/ValveCommand'),
@@ -46,7 +48,7 @@ GRAPHS = {
     'bench': (('recorder', 'hw', 'controller', 'sim'), BENCH_TOPICS, BENCH_WAIT_FOR),
     # sim -> hw -> estimator -> controller (input hopper_state) -> hw -> sim; recorder on each
     'estimator_chain': (('recorder', 'hw', 'estimator', 'controller', 'sim'), HOPPER_TOPICS,
-                        ('/bbh/daq/sample=1', '/bbh/hw/state=2', '/clock=1',
+                        ('/bbh/daq/sample=1', '/bbh/hw/state=2', '/clock=2',
                          '/bbh/estimation/hopper_state=2', '/bbh/control/valve_command=2',
                          '/bbh/sim/body_truth=1')),
 }
