@@ -278,6 +278,58 @@ def test_event_times_interpolated_when_the_band_is_skipped():
     assert ev.stance_duration_s == pytest.approx(0.0027, abs=1e-9)
 
 
+def test_detector_refuses_more_samples_than_its_buffers_hold():
+    """Every sample within history_s is kept: a full buffer is an error, never a dropped sample."""
+    det = LegPhaseDetector(0, on_threshold_m=1e-3, off_threshold_m=0.3e-3, min_phase_s=0.0,
+                           velocity_window_s=0.02, gravity_m_s2=G, history_s=0.1, capacity=50)
+    for k in range(50):                          # 50 samples 1 ms apart: all within 0.1 s
+        det.update(k * DT, 0.0)
+    with pytest.raises(ValueError, match='more than 50 samples within history_s = 0.1 s'):
+        det.update(50 * DT, 0.0)
+    det = LegPhaseDetector(0, on_threshold_m=1e-3, off_threshold_m=0.3e-3, min_phase_s=0.0,
+                           velocity_window_s=0.02, gravity_m_s2=G, history_s=0.1, capacity=50)
+    for k in range(500):                         # at 2.5 ms only 41 are ever within 0.1 s
+        det.update(k * 2.5e-3, 0.0)
+
+
+def test_estimator_legs_are_the_leg_phase_detectors(bbh2_robot):
+    """The estimator's compiled period steps each leg exactly as a LegPhaseDetector does."""
+    t, ls, *_ = bouncing_mass(2.0)
+    eps, alpha = synth_bbh2(t, ls, seed=2)
+    est = HopperEstimator(bbh2_robot, bbh2_values())
+    out = run_estimator(est, t, eps, alpha)
+    dets = [LegPhaseDetector(i, 1.0e-3, 0.3e-3, 0.02, 0.02, bbh2_robot.rig.gravity_m_s2)
+            for i in range(2)]
+    n_events = 0
+    for o in out:
+        for i, d in enumerate(dets):
+            ev = d.update(o.time_s, float(o.spring_displacement_m[i]),
+                          float(o.foot_position_m[i, 0]))
+            mine = [e for e in o.events if e.leg == i]
+            assert repr(mine) == repr([ev] if ev else [])     # repr: exact floats, NaN == NaN
+            n_events += ev is not None
+            assert o.stance[i] == d.stance
+        assert o.hop_count == min(d.hops for d in dets)
+    assert n_events > 20
+
+
+def test_estimator_reset_repeats_the_run_exactly(bbh2_robot):
+    """All of the estimator's state is explicit: after reset() the same input gives the same
+    estimates, bit for bit (filters, phases, event history)."""
+    t, ls, *_ = bouncing_mass(1.0)
+    eps, alpha = synth_bbh2(t, ls, seed=4)
+    est = HopperEstimator(bbh2_robot, bbh2_values())
+    first = run_estimator(est, t, eps, alpha)
+    est.reset()
+    again = run_estimator(est, t, eps, alpha)
+    assert sum(len(o.events) for o in first) > 5
+    for a, b in zip(first, again):
+        assert repr(a.events) == repr(b.events) and a.hop_count == b.hop_count
+        for f in ('piston_velocity_m_s', 'spring_velocity_m_s', 'foot_position_m', 'stance'):
+            assert np.array_equal(getattr(a, f), getattr(b, f))
+        assert repr(a.last_touchdown_velocity_m_s) == repr(b.last_touchdown_velocity_m_s)
+
+
 def test_forward_velocity_at_touchdown(bbh2_robot):
     """Planar hop: the body moves at v while the foot stays planted; the hip swings the leg."""
     v_fwd = 0.24                                   # §5.3.2, Fig 5.19: 0.24 m/s forward

@@ -24,12 +24,21 @@ position relative to the body CoG (world frame) while the foot is planted:
 v = −d(x_foot − x_CoG)/dt, a least-squares slope over the first
 ``velocity_window_s`` of stance, counted from the back-dated touchdown (the
 samples since then are kept, so a late decision does not shift the window).
+
+State is explicit (Drake-style): one float64 row of scalars per leg (``ST_*``)
+and ring buffers of the last ``history_s`` of samples (``BUF_*`` rows of
+``capacity`` entries), stepped by the compiled :func:`phase_update`.  The
+estimator steps every leg in one compiled call; :class:`LegPhaseDetector` is
+the same code for one leg.
 """
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass
+
+import numpy as np
+
+from .._jit import njit
 
 
 @dataclass(frozen=True)
@@ -54,86 +63,281 @@ class HopEvent:
     touchdown_velocity_m_s: float = math.nan
 
 
-def _line_fit(ts, ys):
-    """Least-squares y = a + b t; returns (a, b) or None when degenerate."""
-    n = len(ts)
+# parameter vector of phase_update
+(PRM_ON, PRM_OFF, PRM_MIN_PHASE, PRM_VEL_WINDOW, PRM_G, PRM_HISTORY) = range(6)
+N_PRM = 6
+# scalar state row of one leg
+(ST_STANCE, ST_PHASE_START, ST_LAST_TD, ST_LAST_LO, ST_TD_VEL, ST_APEX, ST_STANCE_DUR,
+ ST_FLIGHT, ST_HOPS, ST_VEL_DONE, ST_H_HEAD, ST_H_LEN, ST_F_HEAD, ST_F_LEN, ST_V_LEN) = range(15)
+N_ST = 15
+# buffer rows of one leg: l_s history (t, l_s), foot history (t, x), velocity-fit samples (t, x)
+(BUF_HT, BUF_HY, BUF_FT, BUF_FX, BUF_VT, BUF_VX) = range(6)
+N_BUF = 6
+# event row written by phase_update
+(EV_KIND, EV_TIME, EV_DETECTED, EV_FLIGHT, EV_APEX, EV_TD_TIME, EV_STANCE_DUR,
+ EV_TD_VEL) = range(8)
+N_EV = 8
+EV_NONE, EV_TOUCHDOWN, EV_LIFT_OFF = 0, 1, 2
+#: phase_update's return value when a buffer would overflow (see LegPhaseDetector)
+BUFFER_FULL = -2
+DEFAULT_CAPACITY = 1024
+EVENT_KINDS = {EV_TOUCHDOWN: 'touchdown', EV_LIFT_OFF: 'lift_off'}
+
+
+def initial_state() -> np.ndarray:
+    """A leg's scalar state row (N_ST,) in flight with no history (``reset``)."""
+    st = np.zeros(N_ST)
+    st[ST_PHASE_START] = -math.inf
+    for i in (ST_LAST_TD, ST_LAST_LO, ST_TD_VEL, ST_APEX, ST_STANCE_DUR, ST_FLIGHT):
+        st[i] = math.nan
+    st[ST_VEL_DONE] = 1.0
+    return st
+
+
+@njit
+def _line_fit(ts, ys, n):
+    """Least-squares y = a + b t over the first n samples; (ok, a, b), ok False when degenerate."""
     if n < 2:
-        return None
-    tm = sum(ts) / n
-    ym = sum(ys) / n
-    stt = sum((t - tm) ** 2 for t in ts)
+        return False, 0.0, 0.0
+    tm = 0.0
+    ym = 0.0
+    for i in range(n):
+        tm += ts[i]
+    for i in range(n):
+        ym += ys[i]
+    tm /= n
+    ym /= n
+    stt = 0.0
+    for i in range(n):
+        stt += (ts[i] - tm) ** 2
     if stt <= 0.0:
-        return None
-    b = sum((t - tm) * (y - ym) for t, y in zip(ts, ys)) / stt
-    return ym - b * tm, b
+        return False, 0.0, 0.0
+    sty = 0.0
+    for i in range(n):
+        sty += (ts[i] - tm) * (ys[i] - ym)
+    b = sty / stt
+    return True, ym - b * tm, b
+
+
+@njit
+def _edge_time(rising, prm, st, buf, cap) -> float:
+    """Event time from the samples of the current edge (see module docstring)."""
+    head = int(st[ST_H_HEAD])
+    n = int(st[ST_H_LEN])
+    ht, hy = buf[BUF_HT], buf[BUF_HY]
+    last = (head + n - 1) % cap
+    now = ht[last]
+    off, on = prm[PRM_OFF], prm[PRM_ON]
+    band_t = np.empty(n)
+    band_y = np.empty(n)
+    nb = 0
+    have_below = False
+    bt = 0.0
+    by = 0.0
+    for i in range(n - 2, -1, -1):      # newest first, before the current sample
+        j = (head + i) % cap
+        if off <= hy[j] <= on:
+            band_t[nb] = ht[j]
+            band_y[nb] = hy[j]
+            nb += 1
+            continue
+        have_below = True
+        bt, by = ht[j], hy[j]
+        break
+    have = True
+    if rising and have_below and nb > 0:
+        t0, y0, t1, y1 = bt, by, band_t[nb - 1], band_y[nb - 1]
+    elif rising and have_below:
+        t0, y0, t1, y1 = bt, by, ht[last], hy[last]
+    elif not rising and nb > 0:
+        t0, y0, t1, y1 = band_t[0], band_y[0], ht[last], hy[last]
+    elif not rising and n >= 2:
+        j = (head + n - 2) % cap                        # fell through the band in one period
+        t0, y0, t1, y1 = ht[j], hy[j], ht[last], hy[last]
+    else:
+        have = False
+        t0 = y0 = t1 = y1 = 0.0
+    have_crossing = False
+    crossing = 0.0
+    if have and y1 != y0:
+        have_crossing = True
+        crossing = t0 + (off - y0) * (t1 - t0) / (y1 - y0)
+    ok, a, b = _line_fit(band_t, band_y, nb)
+    if ok and ((b > 0.0) if rising else (b < 0.0)):
+        ref = crossing if have_crossing else now
+        return min(max(-a / b, ref - prm[PRM_HISTORY]), ref + prm[PRM_HISTORY])
+    return crossing if have_crossing else now
+
+
+@njit
+def _finish_velocity(st, buf) -> None:
+    ok, _, b = _line_fit(buf[BUF_VT], buf[BUF_VX], int(st[ST_V_LEN]))
+    st[ST_TD_VEL] = -b if ok else math.nan
+    st[ST_VEL_DONE] = 1.0
+
+
+@njit
+def phase_update(t_s, spring_displacement_m, foot_x_rel_m, prm, st, buf, ev) -> int:
+    """Feed one sample of one leg: state row ``st`` (N_ST,), buffers ``buf`` (N_BUF, capacity).
+
+    Writes the event decided at this sample to ``ev`` (N_EV,) and returns its
+    kind (EV_NONE, EV_TOUCHDOWN, EV_LIFT_OFF), or BUFFER_FULL (the sample is not
+    stored) when more than ``capacity`` samples fall within ``history_s``.
+    """
+    cap = buf.shape[1]
+    oldest_s = t_s - prm[PRM_HISTORY]
+    foot_ok = math.isfinite(foot_x_rel_m)
+    # drop what is older than history_s, then append (the new sample is never dropped);
+    # the foot history moves only with finite foot samples
+    head, n = int(st[ST_H_HEAD]), int(st[ST_H_LEN])
+    while n > 0 and buf[BUF_HT, head] < oldest_s:
+        head = (head + 1) % cap
+        n -= 1
+    fh, fn = int(st[ST_F_HEAD]), int(st[ST_F_LEN])
+    if foot_ok:
+        while fn > 0 and buf[BUF_FT, fh] < oldest_s:
+            fh = (fh + 1) % cap
+            fn -= 1
+    if n == cap or (foot_ok and fn == cap):
+        return BUFFER_FULL
+    j = (head + n) % cap
+    buf[BUF_HT, j] = t_s
+    buf[BUF_HY, j] = spring_displacement_m
+    st[ST_H_HEAD], st[ST_H_LEN] = head, n + 1
+    if foot_ok:
+        j = (fh + fn) % cap
+        buf[BUF_FT, j] = t_s
+        buf[BUF_FX, j] = foot_x_rel_m
+        st[ST_F_HEAD], st[ST_F_LEN] = fh, fn + 1
+    ev[EV_KIND] = EV_NONE
+    dwell_ok = t_s - st[ST_PHASE_START] >= prm[PRM_MIN_PHASE]
+    stance = st[ST_STANCE] > 0.5
+    vel_done = st[ST_VEL_DONE] > 0.5
+    window = prm[PRM_VEL_WINDOW]
+    if not stance and spring_displacement_m > prm[PRM_ON] and dwell_ok:
+        t_ev = _edge_time(True, prm, st, buf, cap)
+        last_lo = st[ST_LAST_LO]
+        flight = t_ev - last_lo if math.isfinite(last_lo) else math.nan
+        apex = prm[PRM_G] * flight * flight / 8.0 if math.isfinite(flight) else math.nan
+        st[ST_STANCE] = 1.0
+        st[ST_PHASE_START] = t_s
+        st[ST_LAST_TD] = t_ev
+        st[ST_FLIGHT] = flight
+        st[ST_APEX] = apex
+        # the velocity fit starts at the back-dated touchdown, not at the decision
+        nv = 0
+        fh, fn = int(st[ST_F_HEAD]), int(st[ST_F_LEN])
+        for i in range(fn):
+            k = (fh + i) % cap
+            t = buf[BUF_FT, k]
+            if t_ev - 1e-9 <= t <= t_ev + window:
+                buf[BUF_VT, nv] = t
+                buf[BUF_VX, nv] = buf[BUF_FX, k]
+                nv += 1
+        st[ST_V_LEN] = nv
+        st[ST_VEL_DONE] = 0.0
+        st[ST_TD_VEL] = math.nan
+        ev[EV_KIND] = EV_TOUCHDOWN
+        ev[EV_TIME], ev[EV_DETECTED], ev[EV_FLIGHT], ev[EV_APEX] = t_ev, t_s, flight, apex
+        ev[EV_TD_TIME] = ev[EV_STANCE_DUR] = ev[EV_TD_VEL] = math.nan
+        return EV_TOUCHDOWN
+    if stance and spring_displacement_m < prm[PRM_OFF] and dwell_ok:
+        t_ev = _edge_time(False, prm, st, buf, cap)
+        nv = int(st[ST_V_LEN])
+        if not vel_done and nv >= 2 and buf[BUF_VT, nv - 1] - buf[BUF_VT, 0] >= 0.5 * window:
+            _finish_velocity(st, buf)
+        st[ST_STANCE] = 0.0
+        st[ST_PHASE_START] = t_s
+        stance_s = t_ev - st[ST_LAST_TD]
+        st[ST_LAST_LO] = t_ev
+        st[ST_STANCE_DUR] = stance_s
+        st[ST_HOPS] += 1.0
+        ev[EV_KIND] = EV_LIFT_OFF
+        ev[EV_TIME], ev[EV_DETECTED] = t_ev, t_s
+        ev[EV_FLIGHT] = ev[EV_APEX] = math.nan
+        ev[EV_TD_TIME], ev[EV_STANCE_DUR], ev[EV_TD_VEL] = st[ST_LAST_TD], stance_s, st[ST_TD_VEL]
+        return EV_LIFT_OFF
+    if stance and not vel_done and foot_ok:
+        nv = int(st[ST_V_LEN])
+        if t_s - st[ST_LAST_TD] <= window:
+            if nv == cap:
+                _finish_velocity(st, buf)     # cannot happen while window <= history_s
+            else:
+                buf[BUF_VT, nv] = t_s
+                buf[BUF_VX, nv] = foot_x_rel_m
+                st[ST_V_LEN] = nv + 1
+        elif nv >= 2:
+            _finish_velocity(st, buf)
+    return EV_NONE
+
+
+def event_from_row(leg: int, ev: np.ndarray) -> HopEvent:
+    """The :class:`HopEvent` of an event row written by :func:`phase_update`."""
+    kind = int(ev[EV_KIND])
+    if kind == EV_TOUCHDOWN:
+        return HopEvent('touchdown', leg, float(ev[EV_TIME]), float(ev[EV_DETECTED]),
+                        flight_time_s=float(ev[EV_FLIGHT]), apex_height_m=float(ev[EV_APEX]))
+    return HopEvent('lift_off', leg, float(ev[EV_TIME]), float(ev[EV_DETECTED]),
+                    touchdown_time_s=float(ev[EV_TD_TIME]),
+                    stance_duration_s=float(ev[EV_STANCE_DUR]),
+                    touchdown_velocity_m_s=float(ev[EV_TD_VEL]))
+
+
+def buffer_full_message(capacity: int, history_s: float) -> str:
+    return (f'more than {capacity} samples within history_s = {history_s} s: sample the leg '
+            f'less often or raise the capacity')
+
+
+def detector_parameters(on_threshold_m: float, off_threshold_m: float, min_phase_s: float,
+                        velocity_window_s: float, gravity_m_s2: float,
+                        history_s: float) -> np.ndarray:
+    """The parameter vector (N_PRM,) of :func:`phase_update`, checked."""
+    if not 0.0 < off_threshold_m < on_threshold_m:
+        raise ValueError(f'need 0 < off_threshold_m ({off_threshold_m}) < '
+                         f'on_threshold_m ({on_threshold_m})')
+    prm = np.zeros(N_PRM)
+    prm[PRM_ON], prm[PRM_OFF], prm[PRM_MIN_PHASE] = on_threshold_m, off_threshold_m, min_phase_s
+    prm[PRM_VEL_WINDOW], prm[PRM_G], prm[PRM_HISTORY] = (velocity_window_s, gravity_m_s2,
+                                                         history_s)
+    return prm
 
 
 class LegPhaseDetector:
-    """Stance/flight of one leg from its spring displacement, with hop events."""
+    """Stance/flight of one leg from its spring displacement, with hop events.
+
+    State: :attr:`state` (N_ST,) and :attr:`buffers` (N_BUF, ``capacity``),
+    stepped by :func:`phase_update` (the code the estimator runs for every leg).
+    ``capacity`` bounds the samples kept within ``history_s`` (1024: 10 kHz for
+    the default 0.1 s); more raises ValueError instead of dropping any.
+    """
 
     def __init__(self, leg: int, on_threshold_m: float, off_threshold_m: float,
                  min_phase_s: float, velocity_window_s: float, gravity_m_s2: float,
-                 history_s: float = 0.1):
-        if not 0.0 < off_threshold_m < on_threshold_m:
-            raise ValueError(f'need 0 < off_threshold_m ({off_threshold_m}) < '
-                             f'on_threshold_m ({on_threshold_m})')
+                 history_s: float = 0.1, capacity: int = DEFAULT_CAPACITY):
         self.leg = leg
-        self.on_m = on_threshold_m
-        self.off_m = off_threshold_m
-        self.min_phase_s = min_phase_s
-        self.velocity_window_s = velocity_window_s
-        self.g = gravity_m_s2
-        self.history_s = history_s
-        self.reset()
+        self.params = detector_parameters(on_threshold_m, off_threshold_m, min_phase_s,
+                                          velocity_window_s, gravity_m_s2, history_s)
+        self.state = initial_state()
+        self.buffers = np.zeros((N_BUF, int(capacity)))
+        self._ev = np.zeros(N_EV)
 
     def reset(self) -> None:
-        self.stance = False
-        self._phase_start_s = -math.inf
-        self._hist: deque = deque()
-        self._foot_hist: deque = deque()        # (t, foot_x_rel) of the last history_s
-        self.last_touchdown_s = math.nan
-        self.last_lift_off_s = math.nan
-        self.last_touchdown_velocity_m_s = math.nan
-        self.last_apex_height_m = math.nan
-        self.last_stance_duration_s = math.nan
-        self.last_flight_time_s = math.nan
-        self.hops = 0
-        self._vel_t: list = []
-        self._vel_x: list = []
-        self._velocity_done = True
+        self.state[:] = initial_state()
 
-    def _edge_time(self, rising: bool) -> float:
-        """Event time from the samples of the current edge (see module docstring)."""
-        h = self._hist
-        now = h[-1][0]
-        band_t, band_y = [], []
-        crossing = None
-        below = None                     # the last sample before the band (rising edge)
-        for i in range(len(h) - 2, -1, -1):
-            t, y = h[i]
-            if self.off_m <= y <= self.on_m:
-                band_t.append(t)
-                band_y.append(y)
-                continue
-            below = (t, y)
-            break
-        if rising and below is not None and band_t:
-            (t0, y0), (t1, y1) = below, (band_t[-1], band_y[-1])
-        elif rising and below is not None:
-            (t0, y0), (t1, y1) = below, h[-1]
-        elif not rising and band_t:
-            (t0, y0), (t1, y1) = (band_t[0], band_y[0]), h[-1]
-        elif not rising and len(h) >= 2:
-            (t0, y0), (t1, y1) = h[-2], h[-1]          # fell through the band in one period
-        else:
-            t0 = None
-        if t0 is not None and y1 != y0:
-            crossing = t0 + (self.off_m - y0) * (t1 - t0) / (y1 - y0)
-        fit = _line_fit(band_t, band_y)
-        if fit is not None and ((fit[1] > 0.0) if rising else (fit[1] < 0.0)):
-            ref = crossing if crossing is not None else now
-            return min(max(-fit[0] / fit[1], ref - self.history_s), ref + self.history_s)
-        return crossing if crossing is not None else now
+    @property
+    def stance(self) -> bool:
+        return bool(self.state[ST_STANCE] > 0.5)
+
+    @property
+    def hops(self) -> int:
+        return int(self.state[ST_HOPS])
+
+    last_touchdown_s = property(lambda self: float(self.state[ST_LAST_TD]))
+    last_lift_off_s = property(lambda self: float(self.state[ST_LAST_LO]))
+    last_touchdown_velocity_m_s = property(lambda self: float(self.state[ST_TD_VEL]))
+    last_apex_height_m = property(lambda self: float(self.state[ST_APEX]))
+    last_stance_duration_s = property(lambda self: float(self.state[ST_STANCE_DUR]))
+    last_flight_time_s = property(lambda self: float(self.state[ST_FLIGHT]))
 
     def update(self, t_s: float, spring_displacement_m: float,
                foot_x_rel_m: float = math.nan) -> HopEvent | None:
@@ -141,61 +345,14 @@ class LegPhaseDetector:
 
         ``foot_x_rel_m``: horizontal foot position relative to the body CoG in
         the world frame [m] (NaN when unknown).
-        """
-        h = self._hist
-        h.append((t_s, spring_displacement_m))
-        while h and h[0][0] < t_s - self.history_s:
-            h.popleft()
-        fh = self._foot_hist
-        if math.isfinite(foot_x_rel_m):
-            fh.append((t_s, foot_x_rel_m))
-            while fh and fh[0][0] < t_s - self.history_s:
-                fh.popleft()
-        event = None
-        dwell_ok = t_s - self._phase_start_s >= self.min_phase_s
-        if not self.stance and spring_displacement_m > self.on_m and dwell_ok:
-            t_ev = self._edge_time(rising=True)
-            flight = t_ev - self.last_lift_off_s if math.isfinite(self.last_lift_off_s) \
-                else math.nan
-            apex = self.g * flight * flight / 8.0 if math.isfinite(flight) else math.nan
-            self.stance = True
-            self._phase_start_s = t_s
-            self.last_touchdown_s = t_ev
-            self.last_flight_time_s = flight
-            self.last_apex_height_m = apex
-            # the velocity fit starts at the back-dated touchdown, not at the decision
-            window = [(t, x) for t, x in fh
-                      if t_ev - 1e-9 <= t <= t_ev + self.velocity_window_s]
-            self._vel_t = [t for t, _ in window]
-            self._vel_x = [x for _, x in window]
-            self._velocity_done = False
-            self.last_touchdown_velocity_m_s = math.nan
-            event = HopEvent('touchdown', self.leg, t_ev, t_s, flight_time_s=flight,
-                             apex_height_m=apex)
-        elif self.stance and spring_displacement_m < self.off_m and dwell_ok:
-            t_ev = self._edge_time(rising=False)
-            if not self._velocity_done and len(self._vel_t) >= 2 and \
-                    self._vel_t[-1] - self._vel_t[0] >= 0.5 * self.velocity_window_s:
-                self._finish_velocity()
-            self.stance = False
-            self._phase_start_s = t_s
-            stance_s = t_ev - self.last_touchdown_s
-            self.last_lift_off_s = t_ev
-            self.last_stance_duration_s = stance_s
-            self.hops += 1
-            event = HopEvent('lift_off', self.leg, t_ev, t_s,
-                             touchdown_time_s=self.last_touchdown_s,
-                             stance_duration_s=stance_s,
-                             touchdown_velocity_m_s=self.last_touchdown_velocity_m_s)
-        elif self.stance and not self._velocity_done and math.isfinite(foot_x_rel_m):
-            if t_s - self.last_touchdown_s <= self.velocity_window_s:
-                self._vel_t.append(t_s)
-                self._vel_x.append(foot_x_rel_m)
-            elif len(self._vel_t) >= 2:
-                self._finish_velocity()
-        return event
 
-    def _finish_velocity(self) -> None:
-        fit = _line_fit(self._vel_t, self._vel_x)
-        self.last_touchdown_velocity_m_s = -fit[1] if fit is not None else math.nan
-        self._velocity_done = True
+        :raises ValueError: when more than ``capacity`` samples fall within ``history_s``.
+        """
+        kind = phase_update(float(t_s), float(spring_displacement_m), float(foot_x_rel_m),
+                            self.params, self.state, self.buffers, self._ev)
+        if kind == EV_NONE:
+            return None
+        if kind == BUFFER_FULL:
+            raise ValueError(buffer_full_message(self.buffers.shape[1],
+                                                 self.params[PRM_HISTORY]))
+        return event_from_row(self.leg, self._ev)

@@ -21,10 +21,11 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..params import ParamSpec, ParamsError, RobotParams, validate
-from .contact import HopEvent, LegPhaseDetector
+from .._jit import njit
+from . import contact as ct
+from .contact import HopEvent
 from .kinematics import (AccumulatorLegSpring, ArticulatedLegGeometry, ArticulatedLegKinematics,
                          HipCrank, legs_state)
-from .signals import FilteredDerivative
 
 LEG_KINDS = ('articulated', 'telescopic')
 
@@ -119,6 +120,138 @@ def estimator_specs(prefix: str = 'estimator') -> list[ParamSpec]:
     ]
 
 
+# configuration vector of estimate_period()
+(C_FILTER_A, C_DT, C_ARTICULATED, C_TELESCOPIC_LENGTH, C_HIP_X, C_HIP_Y, C_BEND, C_TIP_ALONG,
+ C_TIP_NORMAL) = range(9)
+N_CFG = 9
+# scalars at the end of the output vector
+(O_AVG_POS, O_ROLL_POS, O_AVG_VEL, O_ROLL_VEL, O_FOOT_MEAN_X, O_FOOT_MEAN_Y, O_HOPS,
+ O_LATEST) = range(8)
+N_OUT_SCALARS = 8
+NON_FINITE = -1
+
+
+def filter_size(n_actuators: int, n_legs: int) -> int:
+    """Length of the filter state of :func:`estimate_period`."""
+    return 2 * n_actuators + 2 * n_legs + 2
+
+
+def output_size(n_actuators: int, n_legs: int) -> int:
+    """Length of the output vector of :func:`estimate_period`."""
+    return 2 * n_actuators + 4 * n_legs + N_OUT_SCALARS
+
+
+@njit
+def _filtered_derivative(x, xs, vs, first, a, dt_s, out) -> None:
+    """FilteredDerivative.update in place: x (n,), state xs / vs (n,), v written to out."""
+    if first:
+        for i in range(x.shape[0]):
+            xs[i] = x[i]
+            vs[i] = 0.0
+    else:
+        b = 1.0 - a
+        for i in range(x.shape[0]):
+            vs[i] = a * vs[i] + b * ((x[i] - xs[i]) / dt_s)
+            xs[i] = x[i]
+    for i in range(x.shape[0]):
+        out[i] = vs[i]
+
+
+@njit
+def estimate_period(t_s, y, p, heel, pitch_rad, cos_pitch, sin_pitch, thigh_angle_rad,
+                    telescopic_ls, cfg, leg_index, kin, areas, filt, det_prm, det_state,
+                    det_buf, out, stance, events) -> int:
+    """The numbers of one :meth:`HopperEstimator.update`, in place.
+
+    ``y``, ``p`` (n_act,) [m, Pa]; ``heel`` (n_legs,) [rad] (articulated legs);
+    ``telescopic_ls`` (n_legs,) [m] (telescopic legs); ``cfg`` (N_CFG,);
+    ``areas`` (2, n_act): A_p and P_s A_a; ``filt`` (:func:`filter_size`,):
+    derivative filter state; ``det_*``: the legs' :mod:`.contact` state
+    (n_legs, ...); ``out`` (:func:`output_size`,): piston velocity, force,
+    l_s, l_s rate, foot tips (row-major), then the ``O_*`` scalars;
+    ``stance`` (n_legs,) bool; ``events`` (n_legs, N_EV).  Returns the number of events, NON_FINITE
+    (nothing changed) or contact.BUFFER_FULL.
+    """
+    na = y.shape[0]
+    nl = leg_index.shape[0]
+    articulated = cfg[C_ARTICULATED] > 0.5
+    finite = math.isfinite(pitch_rad)
+    for i in range(na):
+        finite = finite and math.isfinite(y[i]) and math.isfinite(p[i])
+    if articulated:
+        for i in range(nl):
+            finite = finite and math.isfinite(heel[i])
+    if not finite:
+        return NON_FINITE
+    vel = out[0:na]
+    force = out[na:2 * na]
+    ls = out[2 * na:2 * na + nl]
+    ls_vel = out[2 * na + nl:2 * na + 2 * nl]
+    feet = out[2 * na + 2 * nl:2 * na + 4 * nl].reshape((nl, 2))
+    sc = out[2 * na + 4 * nl:]
+    first_p = filt[2 * na + 2 * nl] < 0.5
+    first_s = filt[2 * na + 2 * nl + 1] < 0.5
+    _filtered_derivative(y, filt[0:na], filt[na:2 * na], first_p, cfg[C_FILTER_A], cfg[C_DT],
+                         vel)
+    filt[2 * na + 2 * nl] = 1.0
+    for i in range(na):
+        force[i] = p[i] * areas[0, i] - areas[1, i]                  # Paper 3 eq 17
+    hx, hy = cfg[C_HIP_X], cfg[C_HIP_Y]
+    if articulated:
+        legs_state(y, leg_index, heel, thigh_angle_rad, cfg[C_BEND], cfg[C_TIP_ALONG],
+                   cfg[C_TIP_NORMAL], kin, hx, hy, cos_pitch, sin_pitch, ls, feet)
+    else:
+        cphi, sphi = math.cos(thigh_angle_rad), math.sin(thigh_angle_rad)
+        for i in range(nl):
+            ls[i] = telescopic_ls[i]
+            length = cfg[C_TELESCOPIC_LENGTH] + y[leg_index[i]]
+            bx, by = length * cphi + hx, length * sphi + hy
+            feet[i, 0] = cos_pitch * bx - sin_pitch * by
+            feet[i, 1] = sin_pitch * bx + cos_pitch * by
+    o = 2 * na
+    _filtered_derivative(ls, filt[o:o + nl], filt[o + nl:o + 2 * nl], first_s, cfg[C_FILTER_A],
+                         cfg[C_DT], ls_vel)
+    filt[2 * na + 2 * nl + 1] = 1.0
+    n_events = 0
+    for i in range(nl):
+        kind = ct.phase_update(t_s, ls[i], feet[i, 0], det_prm, det_state[i], det_buf[i],
+                               events[i])
+        if kind == ct.BUFFER_FULL:
+            return ct.BUFFER_FULL
+        if kind != ct.EV_NONE:
+            n_events += 1
+        stance[i] = det_state[i, ct.ST_STANCE] > 0.5
+    s_pos = 0.0
+    s_vel = 0.0
+    mx = 0.0
+    my = 0.0
+    for i in range(nl):
+        s_pos += y[leg_index[i]]
+    for i in range(nl):
+        s_vel += vel[leg_index[i]]
+    for i in range(nl):
+        mx += feet[i, 0]
+    for i in range(nl):
+        my += feet[i, 1]
+    sc[O_AVG_POS] = s_pos / nl
+    sc[O_AVG_VEL] = s_vel / nl
+    two = nl >= 2
+    sc[O_ROLL_POS] = y[leg_index[0]] - y[leg_index[1]] if two else 0.0
+    sc[O_ROLL_VEL] = vel[leg_index[0]] - vel[leg_index[1]] if two else 0.0
+    sc[O_FOOT_MEAN_X] = mx / nl
+    sc[O_FOOT_MEAN_Y] = my / nl
+    hops = det_state[0, ct.ST_HOPS]
+    latest = 0
+    for i in range(1, nl):
+        hops = min(hops, det_state[i, ct.ST_HOPS])
+        t_latest = det_state[latest, ct.ST_LAST_TD]
+        if det_state[i, ct.ST_LAST_TD] > t_latest or not math.isfinite(t_latest):
+            latest = i
+    sc[O_HOPS] = hops
+    sc[O_LATEST] = latest
+    return n_events
+
+
 class HopperEstimator:
     """Turns the sensor readings of each period into a :class:`HopperEstimate`."""
 
@@ -189,9 +322,6 @@ class HopperEstimator:
         self.annulus_area_m2 = np.array([a.annulus_area_m2 for a in acts])
         self.supply_pressure_pa = robot.supply_pressure_pa
         self._supply_force_n = self.supply_pressure_pa * self.annulus_area_m2   # P_s A_a
-        # eq 17 per actuator in plain floats: (A_p, P_s A_a) pairs
-        self._force_terms = list(zip(self.piston_area_m2.tolist(), self._supply_force_n.tolist()))
-        self._leg_list = self.leg_index.tolist()
         self._hip_xy = (float(self.hip_in_body_m[0]), float(self.hip_in_body_m[1]))
         if self.leg_kind == 'telescopic':
             leg_acts = [acts[i] for i in self.leg_index]
@@ -211,22 +341,44 @@ class HopperEstimator:
             raise ParamsError(f'{prefix}.off_threshold_m', f'must be below on_threshold_m '
                                                            f'({on}), got {off}')
         g = robot.rig.gravity_m_s2
-        self.detectors = [LegPhaseDetector(i, on, off, v[f'{prefix}.min_phase_s'],
-                                           v[f'{prefix}.velocity_window_s'], g)
-                          for i in range(self.n_legs)]
-        fc = v[f'{prefix}.velocity_cutoff_hz']
-        self._d_piston = FilteredDerivative(self.dt_s, fc)
-        self._d_spring = FilteredDerivative(self.dt_s, fc)
+        self._det_prm = ct.detector_parameters(on, off, v[f'{prefix}.min_phase_s'],
+                                               v[f'{prefix}.velocity_window_s'], g, 0.1)
+        na, nl = len(acts), self.n_legs
+        # explicit state of the period (estimate_period): derivative filters, the legs' phases
+        self._filt = np.zeros(filter_size(na, nl))
+        self._det_state = np.zeros((nl, ct.N_ST))
+        self._det_buf = np.zeros((nl, ct.N_BUF, ct.DEFAULT_CAPACITY))
+        self._events = np.zeros((nl, ct.N_EV))
+        self._stance = np.zeros(nl, dtype=bool)
+        self._out = np.zeros(output_size(na, nl))
+        o = self._out
+        self._out_vel, self._out_force = o[0:na], o[na:2 * na]
+        self._out_ls, self._out_ls_vel = o[2 * na:2 * na + nl], o[2 * na + nl:2 * na + 2 * nl]
+        self._out_feet = o[2 * na + 2 * nl:2 * na + 4 * nl].reshape(nl, 2)
+        self._out_sc = o[2 * na + 4 * nl:]
+        cfg = np.zeros(N_CFG)
+        cfg[C_FILTER_A] = math.exp(-2.0 * math.pi * v[f'{prefix}.velocity_cutoff_hz']
+                                   * self.dt_s)             # as signals.FilteredDerivative
+        cfg[C_DT] = self.dt_s
+        cfg[C_ARTICULATED] = 1.0 if self.leg_kind == 'articulated' else 0.0
+        cfg[C_TELESCOPIC_LENGTH] = self.telescopic_length_m
+        cfg[C_HIP_X], cfg[C_HIP_Y] = self._hip_xy
+        cfg[C_BEND], cfg[C_TIP_ALONG], cfg[C_TIP_NORMAL] = (self.bend_sign, self.tip_along_m,
+                                                             self.tip_normal_m)
+        self._cfg = cfg
+        self._areas = np.array([self.piston_area_m2, self._supply_force_n])
+        self._kin = np.asarray(self.kin.legs_state_consts, dtype=float)
+        self._no_legs = np.zeros(nl)
+        self.reset()
 
     @property
     def needs_heel_angles(self) -> bool:
         return self.leg_kind == 'articulated'
 
     def reset(self) -> None:
-        self._d_piston.reset()
-        self._d_spring.reset()
-        for d in self.detectors:
-            d.reset()
+        self._filt[:] = 0.0
+        self._det_state[:] = ct.initial_state()
+        self._det_buf[:] = 0.0
 
     def spring_displacement_m(self, piston_position_m: np.ndarray,
                               piston_pressure_pa: np.ndarray,
@@ -271,83 +423,53 @@ class HopperEstimator:
         if self.needs_heel_angles:
             if heel_angle_rad is None:
                 raise ValueError('articulated legs need heel encoder angles')
-            heel = heel_angle_rad.tolist() if type(heel_angle_rad) is np.ndarray \
-                and heel_angle_rad.dtype == np.float64 else [float(a) for a in heel_angle_rad]
-            if len(heel) != self.n_legs:
-                raise ValueError(f'need {self.n_legs} heel angles, got {len(heel)}')
+            heel = np.asarray(heel_angle_rad, dtype=float)
+            if heel.shape != (self.n_legs,):
+                raise ValueError(f'need {self.n_legs} heel angles, got {heel.size}')
+            ls_in = self._no_legs
         else:
-            heel = None
-        ys = y.tolist()
-        ps = p.tolist()
-        ok = math.isfinite(sum(ys) + sum(ps) + body_pitch_rad + (sum(heel) if heel else 0.0))
-        if not ok:
-            raise ValueError(f'non-finite sensor reading at t={t_s}: positions {y.tolist()}, '
-                             f'pressures {p.tolist()}, heel {heel}, pitch {body_pitch_rad}')
-        vel = self._d_piston.update(y)
-        force = np.array([pi * ap - fs                                  # Paper 3 eq 17
-                          for pi, (ap, fs) in zip(ps, self._force_terms)])
-        yl = [ys[i] for i in self._leg_list]
+            heel = self._no_legs
+            ls_in = self.gas_spring.spring_displacement_m(p[self.leg_index])
         phi = self.thigh_mid_rad if self.hip_crank is None else \
-            self.hip_crank.thigh_angle_rad(ys[self.hip_index])
-        cp, sp = math.cos(body_pitch_rad), math.sin(body_pitch_rad)
-        hx, hy = self._hip_xy
-        if self.leg_kind == 'articulated':
-            # kinematics.legs_state: leg_state of every leg and the foot tips, one call
-            ls_arr = np.empty(self.n_legs)
-            feet_arr = np.empty((self.n_legs, 2))
-            alpha = heel_angle_rad if type(heel_angle_rad) is np.ndarray and \
-                heel_angle_rad.dtype == np.float64 else np.array(heel)
-            legs_state(y, self.leg_index, alpha, phi, self.bend_sign, self.tip_along_m,
-                       self.tip_normal_m, self.kin.legs_state_consts, hx, hy, cp, sp, ls_arr,
-                       feet_arr)
-            ls = ls_arr.tolist()
-            feet = feet_arr.tolist()
-            feet_x, feet_y = [f[0] for f in feet], [f[1] for f in feet]
-        else:
-            ls = self.gas_spring.spring_displacement_m(p[self.leg_index]).tolist()
-            feet_x, feet_y = [], []
-            for i in range(self.n_legs):
-                length = self.telescopic_length_m + yl[i]
-                bx, by = length * math.cos(phi) + hx, length * math.sin(phi) + hy
-                feet_x.append(cp * bx - sp * by)
-                feet_y.append(sp * bx + cp * by)
-            ls_arr = np.array(ls)
-            feet_arr = np.array([feet_x, feet_y]).T.copy()
-        ls_vel = self._d_spring.update(ls_arr)
-        vs = vel.tolist()
-        vl = [vs[i] for i in self._leg_list]
-        two = self.n_legs >= 2
-        events = []
-        for i, det in enumerate(self.detectors):
-            ev = det.update(t_s, ls[i], feet_x[i])
-            if ev is not None:
-                events.append(ev)
-        mx = sum(feet_x) / self.n_legs
-        my = sum(feet_y) / self.n_legs
-        latest = self.detectors[0]
-        for d in self.detectors[1:]:
-            if d.last_touchdown_s > latest.last_touchdown_s or \
-                    not math.isfinite(latest.last_touchdown_s):
-                latest = d
+            self.hip_crank.thigh_angle_rad(float(y[self.hip_index]))
+        pitch = float(body_pitch_rad)
+        n_events = estimate_period(float(t_s), y, p, heel, pitch, math.cos(pitch),
+                                   math.sin(pitch), phi, ls_in, self._cfg, self.leg_index,
+                                   self._kin, self._areas, self._filt, self._det_prm,
+                                   self._det_state, self._det_buf, self._out, self._stance,
+                                   self._events)
+        if n_events < 0:
+            if n_events == NON_FINITE:
+                raise ValueError(f'non-finite sensor reading at t={t_s}: positions {y.tolist()}, '
+                                 f'pressures {p.tolist()}, '
+                                 f'heel {heel.tolist() if self.needs_heel_angles else None}, '
+                                 f'pitch {body_pitch_rad}')
+            raise ValueError(ct.buffer_full_message(ct.DEFAULT_CAPACITY, 0.1))
+        events = () if not n_events else tuple(
+            ct.event_from_row(i, self._events[i]) for i in range(self.n_legs)
+            if self._events[i, ct.EV_KIND] != ct.EV_NONE)
+        sc = self._out_sc.tolist()
+        mx, my = sc[O_FOOT_MEAN_X], sc[O_FOOT_MEAN_Y]
+        latest = self._det_state[int(sc[O_LATEST])].tolist()
         return HopperEstimate(
-            time_s=t_s, piston_position_m=y, piston_velocity_m_s=vel, piston_pressure_pa=p,
-            actuator_force_n=force, spring_displacement_m=ls_arr, spring_velocity_m_s=ls_vel,
-            average_position_m=sum(yl) / self.n_legs,
-            roll_position_m=yl[0] - yl[1] if two else 0.0,
-            average_velocity_m_s=sum(vl) / self.n_legs,
-            roll_velocity_m_s=vl[0] - vl[1] if two else 0.0,
-            stance=np.array([d.stance for d in self.detectors], dtype=bool),
-            foot_position_m=feet_arr,
+            time_s=t_s, piston_position_m=y, piston_velocity_m_s=self._out_vel.copy(),
+            piston_pressure_pa=p, actuator_force_n=self._out_force.copy(),
+            spring_displacement_m=self._out_ls.copy(),
+            spring_velocity_m_s=self._out_ls_vel.copy(),
+            average_position_m=sc[O_AVG_POS], roll_position_m=sc[O_ROLL_POS],
+            average_velocity_m_s=sc[O_AVG_VEL], roll_velocity_m_s=sc[O_ROLL_VEL],
+            stance=self._stance.copy(),
+            foot_position_m=self._out_feet.copy(),
             virtual_leg_length_m=math.hypot(mx, my),
             virtual_leg_angle_rad=math.atan2(mx, -my),
             body_pitch_rad=body_pitch_rad,
-            hop_count=min([d.hops for d in self.detectors]),
-            last_touchdown_s=latest.last_touchdown_s, last_lift_off_s=latest.last_lift_off_s,
-            last_stance_duration_s=latest.last_stance_duration_s,
-            last_flight_time_s=latest.last_flight_time_s,
-            last_apex_height_m=latest.last_apex_height_m,
-            last_touchdown_velocity_m_s=latest.last_touchdown_velocity_m_s,
-            events=tuple(events))
+            hop_count=int(sc[O_HOPS]),
+            last_touchdown_s=latest[ct.ST_LAST_TD], last_lift_off_s=latest[ct.ST_LAST_LO],
+            last_stance_duration_s=latest[ct.ST_STANCE_DUR],
+            last_flight_time_s=latest[ct.ST_FLIGHT],
+            last_apex_height_m=latest[ct.ST_APEX],
+            last_touchdown_velocity_m_s=latest[ct.ST_TD_VEL],
+            events=events)
 
 
 def pitch_from_quaternion(x: float, y: float, z: float, w: float) -> float:
