@@ -13,6 +13,8 @@ import math
 
 import numpy as np
 
+from ._jit import njit
+
 
 def counts_per_rad(counts_per_rev: int) -> float:
     """Counts per radian of joint rotation (8000 counts/rev, §3.1.3.2)."""
@@ -32,6 +34,30 @@ def wrap_delta(raw_now: np.ndarray, raw_before: np.ndarray, bits: int) -> np.nda
     return np.where(d >= half, d - modulus, d)
 
 
+@njit
+def decode_counts(raw_counts, channels, modulus, state, offset_rad, rad_per_count,
+                  angles_out) -> None:
+    """One sample of :class:`EncoderDecoder`, in place.
+
+    ``raw_counts`` raw counter values (encoder_channels,); ``channels`` (n,);
+    ``state`` int64 (2 n + 1,): last raw value and unwrapped count of each
+    joint, then 1 once started; writes the angles [rad] (n,) to ``angles_out``.
+    """
+    n = channels.shape[0]
+    half = modulus >> 1
+    started = state[2 * n] != 0
+    for i in range(n):
+        raw = np.int64(raw_counts[channels[i]]) % modulus
+        if started:                                   # wrap_delta
+            d = (raw - state[i]) % modulus
+            state[n + i] += d - modulus if d >= half else d
+        else:
+            state[n + i] = raw
+        state[i] = raw
+        angles_out[i] = state[n + i] * rad_per_count + offset_rad[i]
+    state[2 * n] = 1
+
+
 class EncoderDecoder:
     """Raw counter readings -> unwrapped counts -> joint angles [rad].
 
@@ -44,34 +70,25 @@ class EncoderDecoder:
         self.channels = np.asarray(channels, dtype=int)
         self.bits = int(bits)
         self.rad_per_count = 1.0 / counts_per_rad(counts_per_rev)
-        self._channel_list = self.channels.tolist()
-        self._raw_last: list[int] | None = None
-        self._count_list = [0] * self.channels.size
-        self.offset_rad = np.zeros(self.channels.size)
+        self.modulus = 1 << self.bits
+        n = self.channels.size
+        self._state = np.zeros(2 * n + 1, dtype=np.int64)     # raw_last, count, started
+        self._angles = np.zeros(n)
+        self.offset_rad = np.zeros(n)
 
     def update(self, raw_counts) -> np.ndarray:
         """Take one sample of every counter, shape (encoder_channels,); return angles [rad]."""
-        modulus = 1 << self.bits
-        half = modulus >> 1
-        if type(raw_counts) is np.ndarray:
-            raw_counts = raw_counts.tolist()        # Python ints, as int() of each element
-        raw = [int(raw_counts[c]) % modulus for c in self._channel_list]
-        if self._raw_last is None:
-            count = raw
-        else:                                   # wrap_delta, per channel in Python ints
-            count = []
-            for now, before, total in zip(raw, self._raw_last, self._count_list):
-                d = (now - before) % modulus
-                count.append(total + (d - modulus if d >= half else d))
-        self._raw_last = raw
-        self._count_list = count
-        rpc = self.rad_per_count                # angles_rad() in plain floats
-        return np.array([c * rpc + o for c, o in zip(count, self.offset_rad.tolist())])
+        if type(raw_counts) is not np.ndarray:
+            raw_counts = np.asarray(raw_counts, dtype=np.int64)
+        decode_counts(raw_counts, self.channels, self.modulus, self._state, self.offset_rad,
+                      self.rad_per_count, self._angles)
+        return self._angles.copy()
 
     @property
     def _count(self) -> np.ndarray:
         """Unwrapped counts, shape (n_joints,) (int64)."""
-        return np.array(self._count_list, dtype=np.int64)
+        n = self.channels.size
+        return self._state[n:2 * n].copy()
 
     def angles_rad(self) -> np.ndarray:
         """Current joint angles [rad], shape (n_joints,)."""

@@ -14,10 +14,29 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._jit import njit
 from .daq import Calibration, MeasuredState
 from .encoders import EncoderDecoder
 from .params import RobotParams
-from .safety import SafetyLimits, SafetySupervisor, dither_volts
+from .safety import SafetyLimits, SafetySupervisor, dither_volts, sensor_fault_index
+
+
+@njit
+def sample_to_si(analog_in_v, pot_ch, p_ch, pot_volts_per_m, pa_per_v, pot_max_v,
+                 pressure_low_v, pressure_high_v, pot_v, p_v, position_m, pressure_pa) -> int:
+    """One DAQ sample -> SI (:meth:`Calibration.to_si_and_volts`) and the sensor check
+    (:meth:`SafetySupervisor.check_sensors`), in place.
+
+    Writes the channel voltages ``pot_v``, ``p_v`` [V] and ``position_m``,
+    ``pressure_pa`` (n_actuators,); returns :func:`sensor_fault_index`.
+    """
+    for i in range(pot_ch.shape[0]):
+        pot_v[i] = analog_in_v[pot_ch[i]]
+        position_m[i] = pot_v[i] / pot_volts_per_m
+    for i in range(p_ch.shape[0]):
+        p_v[i] = analog_in_v[p_ch[i]]
+        pressure_pa[i] = p_v[i] * pa_per_v
+    return sensor_fault_index(pot_v, p_v, pot_max_v, pressure_low_v, pressure_high_v)
 
 
 @dataclass(frozen=True)
@@ -68,14 +87,32 @@ class HwIo:
         self.measured: MeasuredState | None = None
         self.joint_angles_rad = np.zeros(len(config.encoder_channels))
         self.last_drive = np.zeros(len(self.names))
+        n, lim = len(self.names), self.safety.limits
+        self._pot_v, self._p_v, self._y, self._p = (np.zeros(n) for _ in range(4))
+        self._n_analog_in = d.analog_in_channels
+        self._si_args = (self._pot_ch, self._p_ch, s.pot_volts_per_m, s.pressure_pa_per_v,
+                         lim.pot_limit_v + lim.sensor_tolerance_v, -lim.sensor_tolerance_v,
+                         lim.pressure_max_v + lim.sensor_tolerance_v, self._pot_v, self._p_v,
+                         self._y, self._p)
         # Load the compiled DAC kernel now: its first call in a process costs about 1 s
         # (numba's cache and CPU target), which would otherwise stall the first 1 kHz period.
         self.calibration.drive_to_outputs_v(np.zeros(len(self.names)), 0.0)
 
     def on_sample(self, period_index: int, analog_in_v, encoder_counts) -> MeasuredState:
-        """Convert one DAQ sample to SI and check the sensors (may latch a fault)."""
-        self.measured, pot_v, p_v = self.calibration.to_si_and_volts(analog_in_v)
-        self.safety.check_sensors(period_index, pot_v, p_v)
+        """Convert one DAQ sample to SI and check the sensors (may latch a fault).
+
+        :raises ValueError: for a sample of the wrong length.
+        """
+        a = analog_in_v
+        if type(a) is not np.ndarray or a.dtype != np.float64:
+            a = np.asarray(a, dtype=float)
+        if a.shape != (self._n_analog_in,):
+            raise ValueError(f'analog_in_v has shape {a.shape}, expected '
+                             f'({self._n_analog_in},)')
+        fault = sample_to_si(a, *self._si_args)
+        self.measured = MeasuredState(self._y.copy(), self._p.copy())
+        if fault >= 0:
+            self.safety.sensor_fault(period_index, fault, self._pot_v, self._p_v)
         if len(self.config.encoder_channels):
             self.joint_angles_rad = self.encoders.update(encoder_counts)
         return self.measured

@@ -17,6 +17,27 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ._jit import njit
+
+
+@njit
+def sensor_fault_index(pot_v, pressure_v, pot_max_v, pressure_low_v, pressure_high_v) -> int:
+    """The first out-of-range reading: i for potentiometer i, n + i for pressure i
+    (n = len(pot_v)), -1 when all are in range.  NaN is out of range.
+
+    :param pot_v: potentiometer voltages (n,) [V], in range when |v| <= ``pot_max_v``.
+    :param pressure_v: transducer voltages (n,) [V], in range within [low, high].
+    """
+    n = pot_v.shape[0]
+    for i in range(n):
+        if not abs(pot_v[i]) <= pot_max_v:
+            return i
+    for i in range(pressure_v.shape[0]):
+        v = pressure_v[i]
+        if not (pressure_low_v <= v and v <= pressure_high_v):
+            return n + i
+    return -1
+
 
 @dataclass(frozen=True)
 class SafetyLimits:
@@ -123,26 +144,28 @@ class SafetySupervisor:
         :param pot_v: potentiometer voltages, shape (n_actuators,) [V].
         :param pressure_v: pressure transducer voltages, shape (n_actuators,) [V].
         """
+        pot = np.asarray(pot_v, dtype=float)
+        pv = np.asarray(pressure_v, dtype=float)
         lim, tol = self.limits, self.limits.sensor_tolerance_v
-        pot_max_v = lim.pot_limit_v + tol
-        cause = None
-        for name, v in zip(self.names, np.asarray(pot_v, dtype=float).tolist()):
-            if not abs(v) <= pot_max_v:
-                cause = (f'sensor fault: {name} potentiometer reads {v:.3f} V, outside its '
-                         f'physical range ±{lim.pot_limit_v:g} V (broken wire?)')
-                self._count_sensor(f'{name}.position')
-                break
-        if cause is None:
-            p_max_v = lim.pressure_max_v + tol
-            for name, v in zip(self.names, np.asarray(pressure_v, dtype=float).tolist()):
-                if not -tol <= v <= p_max_v:
-                    cause = (f'sensor fault: {name} pressure reads {v:.3f} V, outside the '
-                             f'transducer range 0-{lim.pressure_max_v:g} V')
-                    self._count_sensor(f'{name}.pressure')
-                    break
-        if cause is not None:
-            self.counters.sensor_faults += 1
-            self.latch(period_index, cause)
+        i = sensor_fault_index(pot, pv, lim.pot_limit_v + tol, -tol, lim.pressure_max_v + tol)
+        return None if i < 0 else self.sensor_fault(period_index, i, pot, pv)
+
+    def sensor_fault(self, period_index: int, index: int, pot_v: np.ndarray,
+                     pressure_v: np.ndarray) -> str:
+        """Count and latch the fault :func:`sensor_fault_index` found; returns its cause."""
+        lim, n = self.limits, len(pot_v)
+        if index < n:
+            name = self.names[index]
+            cause = (f'sensor fault: {name} potentiometer reads {pot_v[index]:.3f} V, outside '
+                     f'its physical range ±{lim.pot_limit_v:g} V (broken wire?)')
+            self._count_sensor(f'{name}.position')
+        else:
+            name = self.names[index - n]
+            cause = (f'sensor fault: {name} pressure reads {pressure_v[index - n]:.3f} V, '
+                     f'outside the transducer range 0-{lim.pressure_max_v:g} V')
+            self._count_sensor(f'{name}.pressure')
+        self.counters.sensor_faults += 1
+        self.latch(period_index, cause)
         return cause
 
     def _count_sensor(self, key: str) -> None:
