@@ -76,6 +76,15 @@ def _dac_outputs(drive, volts_per_drive, dither_v, limit_v, valve_ch, lsb, low_v
     _clip_quantise(out, lsb, low_v, high_v, out)
 
 
+@njit
+def _encoder_counts(angles_rad, channels, counts_per_rev, wrap, out) -> None:
+    """Raw counter values into ``out`` (uint32, zeros on entry): ``round(a · cpr / 2π) mod
+    wrap`` per encoder joint, rounding half to even as Python's round."""
+    two_pi = 2.0 * math.pi
+    for i in range(channels.shape[0]):
+        out[channels[i]] = np.int64(np.rint(angles_rad[i] * counts_per_rev / two_pi)) % wrap
+
+
 def _converter(daq) -> tuple[float, float, float]:
     """(LSB, low clip, high clip) [V] of the converter, as :func:`quantise` computes them."""
     lsb = 2.0 * daq.converter_range_v / (1 << daq.converter_bits)
@@ -110,6 +119,7 @@ class SensorEmulator:
         self._adc = _converter(d)
         mech = robot.mechanism
         self._enc_ch = list(mech.encoder_joint_channels) if mech is not None else []
+        self._enc_ch_arr = np.array(self._enc_ch, dtype=np.int64)
         self._counts_per_rad = (s.encoder_counts_per_rev, 2.0 * math.pi)
         self._wrap = 1 << d.encoder_bits
         self._n_analog_in = d.analog_in_channels
@@ -152,14 +162,11 @@ class SensorEmulator:
         if snapshot is None or mech is None or not mech.encoder_joints \
                 or snapshot.heel_angle_rad is None:
             return self._counts.copy()
-        cpr, two_pi = self._counts_per_rad
-        wrap = self._wrap
         counts = self._counts.copy()
-        angles = np.asarray(snapshot.heel_angle_rad, dtype=float).tolist()
-        if len(angles) != len(self._enc_ch):
-            raise ValueError(f'{len(angles)} encoder angles for channels {self._enc_ch}')
-        for ch, a in zip(self._enc_ch, angles):
-            counts[ch] = round(a * cpr / two_pi) % wrap        # round half to even, as np.round
+        angles = np.asarray(snapshot.heel_angle_rad, dtype=float)
+        if angles.shape != self._enc_ch_arr.shape:
+            raise ValueError(f'{angles.size} encoder angles for channels {self._enc_ch}')
+        _encoder_counts(angles, self._enc_ch_arr, self._counts_per_rad[0], self._wrap, counts)
         return counts
 
 

@@ -39,6 +39,57 @@ def sensor_fault_index(pot_v, pressure_v, pot_max_v, pressure_low_v, pressure_hi
     return -1
 
 
+# SafetySupervisor.state: latched fault flag, period of the last command (-1: none yet)
+(SS_FAULTED, SS_LAST_COMMAND) = range(2)
+# safe_drive() results other than a count of soft-limit refusals
+NULL_FAULT, NULL_NO_COMMAND, NULL_WATCHDOG = -1, -2, -3
+
+
+@njit
+def accept_command(drive, stored) -> int:
+    """Store a valve command (n,) in ``stored``, or null it: -1, or the index of the
+    first non-finite value (``stored`` then all 0)."""
+    for i in range(drive.shape[0]):
+        if not math.isfinite(drive[i]):
+            for j in range(stored.shape[0]):
+                stored[j] = 0.0
+            return i
+    for i in range(drive.shape[0]):
+        stored[i] = drive[i]
+    return -1
+
+
+@njit
+def soft_limits(drive, position_m, edge_m, out) -> int:
+    """``out`` = ``drive`` with each drive further into an end stop beyond ±``edge_m``
+    zeroed; returns how many were zeroed.  Arrays (n,)."""
+    refused = 0
+    for i in range(drive.shape[0]):
+        d = drive[i]
+        y = position_m[i]
+        if (y >= edge_m and d > 0.0) or (y <= -edge_m and d < 0.0):
+            out[i] = 0.0
+            refused += 1
+        else:
+            out[i] = d
+    return refused
+
+
+@njit
+def safe_drive(period_index, state, stored, position_m, watchdog_periods, edge_m, out) -> int:
+    """:meth:`SafetySupervisor.drive_for_period` into ``out`` (n,): the number of soft-limit
+    refusals, or NULL_FAULT / NULL_NO_COMMAND / NULL_WATCHDOG with ``out`` all 0 (the
+    watchdog trip itself is latched by the caller, which words the cause)."""
+    null = NULL_FAULT if state[SS_FAULTED] != 0 else \
+        NULL_NO_COMMAND if state[SS_LAST_COMMAND] < 0 else \
+        NULL_WATCHDOG if period_index - state[SS_LAST_COMMAND] > watchdog_periods else 0
+    if null != 0:
+        for i in range(out.shape[0]):
+            out[i] = 0.0
+        return null
+    return soft_limits(stored, position_m, edge_m, out)
+
+
 @dataclass(frozen=True)
 class SafetyLimits:
     """Limits of the safety layer.
@@ -107,11 +158,33 @@ class SafetySupervisor:
         self.n = len(self.names)
         self.limits = limits
         self.counters = SafetyCounters()
-        self.fault: str | None = None
+        #: explicit state of the 1 kHz path (SS_*): latched flag, last command period
+        self.state = np.array([0, -1], dtype=np.int64)
+        self._fault: str | None = None
         self.fault_period: int | None = None
-        self.last_command_period: int | None = None
         self._drive = np.zeros(self.n)
         self._null = np.zeros(self.n)
+        self._out = np.zeros(self.n)
+        self.edge_m = limits.half_stroke_m - limits.soft_limit_margin_m
+
+    @property
+    def fault(self) -> str | None:
+        """The latched cause, None when not latched."""
+        return self._fault
+
+    @fault.setter
+    def fault(self, cause: str | None) -> None:
+        self._fault = cause
+        self.state[SS_FAULTED] = 0 if cause is None else 1
+
+    @property
+    def last_command_period(self) -> int | None:
+        k = int(self.state[SS_LAST_COMMAND])
+        return None if k < 0 else k
+
+    @last_command_period.setter
+    def last_command_period(self, period_index: int | None) -> None:
+        self.state[SS_LAST_COMMAND] = -1 if period_index is None else int(period_index)
 
     # ------------------------------------------------------------------ inputs
     def record_command(self, period_index: int, drive) -> str | None:
@@ -121,20 +194,17 @@ class SafetySupervisor:
         controller alive, so it refreshes the watchdog, but its drive is null.
         """
         d = np.asarray(drive, dtype=float)
-        self.last_command_period = int(period_index)
+        self.state[SS_LAST_COMMAND] = int(period_index)
         if d.shape != (self.n,):
             self.counters.nan_commands += 1
             self._drive = self._null.copy()
             return f'command has {d.size} values, expected {self.n} ({", ".join(self.names)})'
-        values = d.tolist()
-        if not math.isfinite(sum(values)):      # else every value is finite
-            bad = [f'{name}={value!r}' for name, value in zip(self.names, values)
+        self._drive = np.empty(self.n)
+        if accept_command(d, self._drive) >= 0:
+            self.counters.nan_commands += 1
+            bad = [f'{name}={value!r}' for name, value in zip(self.names, d.tolist())
                    if not math.isfinite(value)]
-            if bad:
-                self.counters.nan_commands += 1
-                self._drive = self._null.copy()
-                return f'non-finite command {", ".join(bad)}; valves set to null'
-        self._drive = d.copy()
+            return f'non-finite command {", ".join(bad)}; valves set to null'
         return None
 
     def check_sensors(self, period_index: int, pot_v: np.ndarray,
@@ -205,18 +275,32 @@ class SafetySupervisor:
 
         :param piston_position_m: measured positions of this period [m], 0 = mid-stroke.
         """
-        if self.fault is not None:
+        y = np.asarray(piston_position_m, dtype=float)
+        if y.shape != self._drive.shape:             # broadcasting: the array form
+            if self.fault is not None or self.last_command_period is None:
+                return self._null.copy()
+            if not self._watchdog_trips(period_index):
+                return self.apply_soft_limits(self._drive, y)
             return self._null.copy()
+        out = self._out
+        r = safe_drive(int(period_index), self.state, self._drive, y,
+                       self.limits.watchdog_periods, self.edge_m, out)
+        if r == NULL_WATCHDOG:
+            self._watchdog_trips(period_index)
+        elif r > 0:
+            self.counters.soft_limit_refusals += r
+        return out.copy()
+
+    def _watchdog_trips(self, period_index: int) -> bool:
+        """Latch the watchdog if the last command is too old; True if it tripped."""
         age = self.command_age(period_index)
-        if age is None:
-            return self._null.copy()
-        if age > self.limits.watchdog_periods:
-            self.counters.watchdog_trips += 1
-            self.latch(period_index, f'watchdog: no valve command since period '
-                                     f'{self.last_command_period} ({age} periods, limit '
-                                     f'{self.limits.watchdog_periods})')
-            return self._null.copy()
-        return self.apply_soft_limits(self._drive, piston_position_m)
+        if age is None or age <= self.limits.watchdog_periods:
+            return False
+        self.counters.watchdog_trips += 1
+        self.latch(period_index, f'watchdog: no valve command since period '
+                                 f'{self.last_command_period} ({age} periods, limit '
+                                 f'{self.limits.watchdog_periods})')
+        return True
 
     def apply_soft_limits(self, drive: np.ndarray, piston_position_m: np.ndarray) -> np.ndarray:
         """Zero each drive that pushes further into an end stop within the margin."""
@@ -230,11 +314,7 @@ class SafetySupervisor:
                 self.counters.soft_limit_refusals += int(into_end.sum())
                 d[into_end] = 0.0
             return d
-        refused = 0
-        for i, (yi, di) in enumerate(zip(y.tolist(), d.tolist())):
-            if (yi >= edge and di > 0.0) or (yi <= -edge and di < 0.0):
-                d[i] = 0.0
-                refused += 1
+        refused = soft_limits(d, y, edge, d)
         if refused:
             self.counters.soft_limit_refusals += refused
         return d
