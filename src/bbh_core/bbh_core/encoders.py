@@ -99,4 +99,4 @@ class EncoderDecoder:
         pose = np.asarray(known_pose_rad, dtype=float)
         if pose.shape != self.channels.shape:
             raise ValueError(f'known pose has {pose.size} angles, expected {self.channels.size}')
-        self.offset_rad = pose - self._count * self.rad_per_count
+        self.offset_rad[:] = pose - self._count * self.rad_per_count     # in place: kernel state

@@ -20,6 +20,14 @@ graph ``./bbh demo`` runs (sim -> hw -> estimator -> controller -> hw -> sim):
 
 The objects are the ones the nodes build, from the same flat parameters, so
 the loop is the demo without the message passing.
+
+Fast path (a :class:`~bbh_core.robots.RobotPlant` without the IMU): stages 2-3
+run as one compiled call (:func:`sense_and_sample`) and stage 6 as another
+(:func:`answer_volts`), both composed of the compiled kernels the objects
+themselves run (``daq._analog_inputs``, ``daq._encoder_counts``,
+``hwio.sample_to_si``, ``encoders.decode_counts``, ``safety.safe_drive``,
+``daq._dac_outputs``) on the objects' own explicit state, so either path can
+run any period; ``test_hopper_loop.py`` checks that both give the same bits.
 """
 from __future__ import annotations
 
@@ -28,19 +36,98 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from ._jit import njit
 from .control.base import control_input_from_estimate
 from .control.registry import ControllerSwitcher
-from .daq import SensorEmulator
+from .daq import MeasuredState, SensorEmulator, _analog_inputs, _dac_outputs, _encoder_counts
+from .encoders import decode_counts
 from .estimation import HopperEstimator, PitchFilter, estimator_specs
 from .experiments import SettleDamping
-from .hwio import HwIo, HwIoConfig
+from .hwio import HwIo, HwIoConfig, sample_to_si
 from .imu import ImuStreamDecoder, ImuStreamEmulator
 from .params import RobotParams, validate
 from .plant import make_plant
+from .robots import O_PC, O_Y, RobotPlant
+from .safety import NULL_WATCHDOG, dither_volts, safe_drive
 
 #: Stages of one period, in order, as :meth:`HopperLoop.step` times them.
 STAGES = ('ground_truth_snapshot', 'sensor_emulation', 'hw_calibration_in', 'estimator',
           'controller', 'hw_safety_dac_out', 'plant_integration', 'logging')
+
+# constant vectors of the fast path: sensors (SC_*) and hw input (HC_*)
+(SC_POT_V_PER_M, SC_POT_LIMIT_V, SC_PA_PER_V, SC_P_MAX_V, SC_LSB, SC_LOW_V, SC_HIGH_V,
+ SC_COUNTS_PER_REV, SC_WRAP) = range(9)
+(HC_POT_V_PER_M, HC_PA_PER_V, HC_POT_MAX_V, HC_P_LOW_V, HC_P_HIGH_V, HC_RAD_PER_COUNT,
+ HC_MODULUS) = range(7)
+
+
+@njit
+def sense_and_sample(ystate, act_out, enc_q_idx, s_pot_ch, s_p_ch, s_enc_ch, sc, analog,
+                     counts, h_pot_ch, h_p_ch, hc, pot_v, p_v, y, p, dec_ch, dec_state,
+                     dec_offset, angles) -> int:
+    """Stages 2-3 of one period in place: the plant's outputs -> ADC volts and counter
+    values (SensorEmulator) -> SI, sensor check and encoder angles (HwIo.on_sample).
+
+    ``analog`` / ``counts`` are reused buffers (zero outside the written channels);
+    returns the sensor fault index of :func:`~bbh_core.safety.sensor_fault_index`.
+    """
+    _analog_inputs(act_out[:, O_Y], act_out[:, O_PC], s_pot_ch, s_p_ch, sc[SC_POT_V_PER_M],
+                   sc[SC_POT_LIMIT_V], sc[SC_PA_PER_V], sc[SC_P_MAX_V], sc[SC_LSB],
+                   sc[SC_LOW_V], sc[SC_HIGH_V], analog)
+    if s_enc_ch.shape[0]:
+        heel = np.empty(enc_q_idx.shape[0])
+        for i in range(enc_q_idx.shape[0]):
+            heel[i] = ystate[enc_q_idx[i]]
+        _encoder_counts(heel, s_enc_ch, np.int64(sc[SC_COUNTS_PER_REV]), np.int64(sc[SC_WRAP]),
+                        counts)
+    fault = sample_to_si(analog, h_pot_ch, h_p_ch, hc[HC_POT_V_PER_M], hc[HC_PA_PER_V],
+                         hc[HC_POT_MAX_V], hc[HC_P_LOW_V], hc[HC_P_HIGH_V], pot_v, p_v, y, p)
+    if dec_ch.shape[0]:
+        decode_counts(counts, dec_ch, np.int64(hc[HC_MODULUS]), dec_state, dec_offset,
+                      hc[HC_RAD_PER_COUNT], angles)
+    return fault
+
+
+@njit
+def answer_volts(period_index, safety_state, stored_drive, position_m, watchdog_periods, edge_m,
+                 dither_v, volts_per_drive, limit_v, valve_ch, lsb, low_v, high_v, safe_out,
+                 dac_out, valve_volts) -> int:
+    """Stage 6 in place: the safe drive (SafetySupervisor.drive_for_period), its DAC volts
+    (HwIo.answer: null while faulted or before a command) and each valve's volts (the
+    simulator's side).  Returns :func:`~bbh_core.safety.safe_drive`'s result."""
+    r = safe_drive(period_index, safety_state, stored_drive, position_m, watchdog_periods,
+                   edge_m, safe_out)
+    for i in range(dac_out.shape[0]):
+        dac_out[i] = 0.0
+    if r >= 0:
+        _dac_outputs(safe_out, volts_per_drive, dither_v, limit_v, valve_ch, lsb, low_v, high_v,
+                     dac_out)
+    for i in range(valve_ch.shape[0]):
+        valve_volts[i] = dac_out[valve_ch[i]]
+    return r
+
+
+@njit
+def log_period(row, t_s, ystate, act_out, spring_out, foot_out, base_idx, base_free, q_lock,
+               pinned, drive, est_spring, est_stance, hop_count, time_log, drive_log,
+               position_log, spring_log, est_spring_log, contact_log, stance_log, pose_log,
+               hops_log) -> None:
+    """Row ``row`` of a :class:`HopperTrace`: the plant's truth of period k (call before
+    integrating it) and that period's drive and estimate."""
+    time_log[row] = t_s
+    for i in range(drive.shape[0]):
+        drive_log[row, i] = drive[i]
+        position_log[row, i] = act_out[i, O_Y]
+    for i in range(spring_out.shape[0]):
+        spring_log[row, i] = spring_out[i, 0]
+    for i in range(est_spring.shape[0]):
+        est_spring_log[row, i] = est_spring[i]
+        stance_log[row, i] = est_stance[i]
+    for i in range(foot_out.shape[0]):
+        contact_log[row, i] = pinned or foot_out[i, 1] < 0.0
+    for i in range(3):
+        pose_log[row, i] = ystate[base_idx[i]] if base_free[i] else q_lock[i]
+    hops_log[row] = hop_count
 
 
 def hw_config(hw_values: Mapping[str, Any]) -> HwIoConfig:
@@ -108,6 +195,38 @@ class HopperLoop:
         self.k = 0
         self.last_estimate = None
         self.log: HopperTrace | None = None
+        self.fast = isinstance(self.plant, RobotPlant) and not use_imu
+        if self.fast:
+            self._setup_fast_path()
+
+    def _setup_fast_path(self) -> None:
+        """Argument tuples of the compiled stages, over the objects' own (in-place) state."""
+        plant, se, hw = self.plant, self.sensors, self.hw
+        cal, dec, saf = hw.calibration, hw.encoders, hw.safety
+        pot_vpm, pot_lim, pa_per_v, p_max, lsb, low, high = se._adc_args
+        sc = np.array([pot_vpm, pot_lim, pa_per_v, p_max, lsb, low, high,
+                       se._counts_per_rad[0], se._wrap], dtype=float)
+        mech = self.robot.mechanism
+        emits_counts = mech is not None and bool(mech.encoder_joints) and \
+            bool(plant._encoder_idx)
+        s_enc_ch = se._enc_ch_arr if emits_counts else np.zeros(0, dtype=np.int64)
+        (h_pot_ch, h_p_ch, h_pot_vpm, h_pa_per_v, pot_max, p_low, p_high, pot_v, p_v, y,
+         pr) = hw._si_args
+        hc = np.array([h_pot_vpm, h_pa_per_v, pot_max, p_low, p_high, dec.rad_per_count,
+                       dec.modulus], dtype=float)
+        self._decodes = len(hw.config.encoder_channels) > 0
+        dec_ch = dec.channels.astype(np.int64) if self._decodes else np.zeros(0, np.int64)
+        self._sense_args = (plant.y, plant._act_out, np.asarray(plant._encoder_q_idx, np.int64),
+                            se._pot_ch, se._p_ch, s_enc_ch, sc,
+                            np.zeros(se._n_analog_in), np.zeros(len(se._counts), np.uint32),
+                            h_pot_ch, h_p_ch, hc, pot_v, p_v, y, pr, dec_ch, dec._state,
+                            dec.offset_rad, dec._angles)
+        self._safe_out = np.zeros(len(hw.names))
+        self._valve_volts = np.zeros(len(hw.names))
+        lsb, low, high = cal._dac
+        self._answer_tail = (cal.volts_per_unit_drive, cal.output_limit_v, cal._valve_ch,
+                             lsb, low, high, self._safe_out, np.zeros(cal._n_analog_out),
+                             self._valve_volts)
 
     def start_log(self, n_periods: int) -> None:
         """Preallocate the log for the next ``n_periods`` periods."""
@@ -129,6 +248,8 @@ class HopperLoop:
         :raises bbh_core.plant.PlantDivergedError: when the robot fell or the
             integration diverged (the plant is left at the start of the period).
         """
+        if self.fast:
+            return self._step_fast(stage_ns, clock)
         k = self.k
         t_s = k * self.dt_s
         timed = stage_ns is not None
@@ -197,6 +318,83 @@ class HopperLoop:
             stage_ns[5] += c6 - c5
             stage_ns[6] += c7 - c6
             stage_ns[7] += c8 - c7
+
+    def _step_fast(self, stage_ns, clock) -> None:
+        """:meth:`step` through the compiled stages (module docstring); the same operations
+        on the same state.  Stage times: ``sensor_emulation`` holds the one call of stages
+        2 and 3, ``hw_calibration_in`` what follows it (fault latch, measured state)."""
+        k = self.k
+        t_s = k * self.dt_s
+        timed = stage_ns is not None
+        if timed:
+            c0 = clock()
+        while self.pending and t_s >= self.pending[0][0] - 1e-12:
+            self.switcher.request_switch(self.pending.pop(0)[1])
+        plant, hw, est_ = self.plant, self.hw, self.estimator
+        if not plant._outputs_fresh:
+            plant._evaluate()
+        if timed:
+            c1 = clock()
+        fault = sense_and_sample(*self._sense_args)
+        if timed:
+            c2 = clock()
+        safety = hw.safety
+        if fault >= 0:
+            safety.sensor_fault(k, fault, hw._pot_v, hw._p_v)
+        measured = MeasuredState(hw._y.copy(), hw._p.copy())
+        hw.measured = measured
+        if self._decodes:
+            hw.joint_angles_rad = hw.encoders._angles.copy()
+        if timed:
+            c3 = clock()
+        est = est_.update(t_s, measured.piston_position_m, measured.piston_pressure_pa,
+                          hw.joint_angles_rad if est_.needs_heel_angles else None, 0.0)
+        if timed:
+            c4 = clock()
+        drive = self.switcher.update(control_input_from_estimate(est), t_s)
+        if timed:
+            c5 = clock()
+        hw.on_command(k, drive)
+        dither = dither_volts(k, hw.control_period_s, hw.dither_amplitude_v,
+                              hw.config.dither_frequency_hz)
+        r = answer_volts(k, safety.state, safety._drive, hw._y, safety.limits.watchdog_periods,
+                         safety.edge_m, dither, *self._answer_tail)
+        if r == NULL_WATCHDOG:
+            safety._watchdog_trips(k)
+        elif r > 0:
+            safety.counters.soft_limit_refusals += r
+        hw.last_drive = self._safe_out.copy()
+        if timed:
+            c6 = clock()
+        log = self.log
+        row = self._row if log is not None and self._row < len(log.time_s) else -1
+        if row >= 0:                             # the truth of period k, before integrating
+            log_period(row, t_s, plant.y, plant._act_out, plant._spring_out, plant._foot_out,
+                       plant._base_idx, plant._base_free, plant.tree.q_lock, plant._pinned,
+                       drive, est.spring_displacement_m, est.stance, est.hop_count,
+                       log.time_s, log.drive, log.piston_position_m, log.spring_extension_m,
+                       log.estimated_spring_m, log.in_contact, log.stance, log.body_pose,
+                       log.hop_count)
+        if timed:
+            c6b = clock()
+        self.settle.before_period(k)
+        plant.step_period(self._valve_volts)
+        if timed:
+            c7 = clock()
+        if row >= 0:
+            self._row = row + 1
+        self.last_estimate = est
+        self.k = k + 1
+        if timed:
+            c8 = clock()
+            stage_ns[0] += c1 - c0
+            stage_ns[1] += c2 - c1
+            stage_ns[2] += c3 - c2
+            stage_ns[3] += c4 - c3
+            stage_ns[4] += c5 - c4
+            stage_ns[5] += c6 - c5
+            stage_ns[6] += c7 - c6b
+            stage_ns[7] += (c8 - c7) + (c6b - c6)
 
     def run(self, duration_s: float) -> HopperTrace:
         """Step ``duration_s`` [s] of periods with logging; returns the log of them."""

@@ -158,7 +158,8 @@ class SafetySupervisor:
         self.n = len(self.names)
         self.limits = limits
         self.counters = SafetyCounters()
-        #: explicit state of the 1 kHz path (SS_*): latched flag, last command period
+        #: explicit state of the 1 kHz path (SS_*): latched flag, last command period; it and
+        #: the stored drive are only ever written in place
         self.state = np.array([0, -1], dtype=np.int64)
         self._fault: str | None = None
         self.fault_period: int | None = None
@@ -197,9 +198,8 @@ class SafetySupervisor:
         self.state[SS_LAST_COMMAND] = int(period_index)
         if d.shape != (self.n,):
             self.counters.nan_commands += 1
-            self._drive = self._null.copy()
+            self._drive[:] = 0.0
             return f'command has {d.size} values, expected {self.n} ({", ".join(self.names)})'
-        self._drive = np.empty(self.n)
         if accept_command(d, self._drive) >= 0:
             self.counters.nan_commands += 1
             bad = [f'{name}={value!r}' for name, value in zip(self.names, d.tolist())
@@ -260,7 +260,7 @@ class SafetySupervisor:
         self.fault = None
         self.fault_period = None
         self.last_command_period = None
-        self._drive = self._null.copy()
+        self._drive[:] = 0.0
         return cause
 
     # ------------------------------------------------------------------ output
