@@ -84,7 +84,7 @@ def test_modal_loop_update_equals_the_array_form(hip):
         integral = RNG.uniform(-2e-3, 2e-3, 3) * (k % 3)              # reaches saturation too
         loop.integral_m_s = integral.copy()
         t_s = k * 1e-3
-        dither = loop._dither(t_s)
+        dither = 0.1 * math.sin(2.0 * math.pi * 120.0 * (t_s - 0.0))   # origin: first update
         ref_u, ref_i = _modal_reference(loop, integral, demand, ff, y, dither)
         u = loop.update(demand, ff, y, t_s)
         assert np.array_equal(u, ref_u) and np.array_equal(loop.integral_m_s, ref_i)

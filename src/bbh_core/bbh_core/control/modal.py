@@ -29,6 +29,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from .._jit import njit
 from ..params import ParamSpec, ParamsError, RobotParams, validate
 from .demand import demand_specs, make_demand
 
@@ -60,6 +61,57 @@ def modal_specs(prefix: str = 'modal') -> list[ParamSpec]:
         f('dither_frequency_hz', 'dither frequency [Hz] (§4.3.1: 120 Hz)', minimum=0.0,
           exclusive_minimum=True),
     ]
+
+
+# ModalLoop.state: the three integrals, the dither origin (and whether it is set), the
+# measured modal positions (y_a, y_r, y_hip) of the last update
+(MS_INT_A, MS_INT_R, MS_INT_HIP, MS_DITHER_T0, MS_DITHER_SET, MS_Y_A, MS_Y_R, MS_Y_HIP) = range(8)
+N_MS = 8
+# ModalLoop.params
+(MP_KP_A, MP_KP_R, MP_KP_HIP, MP_KI_A, MP_KI_R, MP_KI_HIP, MP_ROLL_DEMAND, MP_HIP_DEMAND,
+ MP_LIMIT, MP_DECAY, MP_DT, MP_DITHER_AMPLITUDE, MP_DITHER_HZ) = range(13)
+N_MP = 13
+
+
+@njit
+def modal_update(average_demand_m, average_feedforward, y, leg1, leg2, hip, t_s, prm, st,
+                 out) -> None:
+    """One :meth:`ModalLoop.update` in place: drives into ``out`` (n_actuators,); ``hip`` -1
+    when there is none; ``prm`` (N_MP,), ``st`` (N_MS,)."""
+    y1, y2 = y[leg1], y[leg2]
+    yh = y[hip] if hip >= 0 else 0.0
+    ya, yr = 0.5 * (y1 + y2), y1 - y2
+    st[MS_Y_A], st[MS_Y_R], st[MS_Y_HIP] = ya, yr, yh
+    e0 = average_demand_m - ya
+    e1 = prm[MP_ROLL_DEMAND] - yr
+    e2 = prm[MP_HIP_DEMAND] - yh if hip >= 0 else 0.0
+    g0, g1, g2 = st[MS_INT_A], st[MS_INT_R], st[MS_INT_HIP]
+    u0 = prm[MP_KP_A] * e0 + prm[MP_KI_A] * g0 + average_feedforward     # (u_a, u_r, u_hip)
+    u1 = prm[MP_KP_R] * e1 + prm[MP_KI_R] * g1
+    u2 = prm[MP_KP_HIP] * e2 + prm[MP_KI_HIP] * g2
+    dither = 0.0
+    if prm[MP_DITHER_AMPLITUDE] != 0.0:
+        if st[MS_DITHER_SET] == 0.0:
+            st[MS_DITHER_T0] = t_s
+            st[MS_DITHER_SET] = 1.0
+        dither = prm[MP_DITHER_AMPLITUDE] * math.sin(2.0 * math.pi * prm[MP_DITHER_HZ]
+                                                     * (t_s - st[MS_DITHER_T0]))
+    r1 = u0 + 0.5 * u1 + dither
+    r2 = u0 - 0.5 * u1 + dither
+    lim = prm[MP_LIMIT]
+    decay, dt = prm[MP_DECAY], prm[MP_DT]
+    if abs(r1) > lim or abs(r2) > lim:          # anti-windup while a leg saturates
+        g0, g1 = g0 * decay, g1 * decay
+    else:
+        g0, g1 = g0 + e0 * dt, g1 + e1 * dt
+    g2 = g2 * decay if hip >= 0 and abs(u2) > lim else g2 + e2 * dt
+    st[MS_INT_A], st[MS_INT_R], st[MS_INT_HIP] = g0, g1, g2
+    for i in range(out.shape[0]):
+        out[i] = 0.0
+    out[leg1] = min(max(r1, -lim), lim)
+    out[leg2] = min(max(r2, -lim), lim)
+    if hip >= 0:
+        out[hip] = min(max(u2, -lim), lim)
 
 
 @dataclass(frozen=True)
@@ -96,11 +148,39 @@ class ModalLoop:
         self._decay = math.exp(-period_s / anti_windup_time_constant_s)
         self.dither_amplitude = dither_amplitude
         self.dither_frequency_hz = dither_frequency_hz
-        self.integral_m_s = np.zeros(3)
-        self.dither_t0_s: float | None = None
-        self.last_modal_m = np.zeros(3)      # measured (y_a, y_r, y_hip) of the last update
-        self._kp = tuple(self.kp.tolist())   # plain floats for update()
-        self._ki = tuple(self.ki.tolist())
+        #: explicit state (MS_*), written in place; see the properties below
+        self.state = np.zeros(N_MS)
+        self.params = np.array([*self.kp.tolist(), *self.ki.tolist(), roll_demand_m,
+                                hip_demand_m, output_limit, self._decay, period_s,
+                                dither_amplitude, dither_frequency_hz], dtype=float)
+        self._hip_index = -1 if hip is None else int(hip)
+
+    @property
+    def integral_m_s(self) -> np.ndarray:
+        """[∫e_a dt, ∫e_r dt, ∫e_hip dt] [m s], a view of :attr:`state`."""
+        return self.state[MS_INT_A:MS_INT_HIP + 1]
+
+    @integral_m_s.setter
+    def integral_m_s(self, value) -> None:
+        self.state[MS_INT_A:MS_INT_HIP + 1] = value
+
+    @property
+    def dither_t0_s(self) -> float | None:
+        return float(self.state[MS_DITHER_T0]) if self.state[MS_DITHER_SET] else None
+
+    @dither_t0_s.setter
+    def dither_t0_s(self, t_s: float | None) -> None:
+        self.state[MS_DITHER_SET] = 0.0 if t_s is None else 1.0
+        self.state[MS_DITHER_T0] = 0.0 if t_s is None else t_s
+
+    @property
+    def last_modal_m(self) -> np.ndarray:
+        """Measured (y_a, y_r, y_hip) of the last update [m] (a copy)."""
+        return self.state[MS_Y_A:MS_Y_HIP + 1].copy()
+
+    @last_modal_m.setter
+    def last_modal_m(self, value) -> None:
+        self.state[MS_Y_A:MS_Y_HIP + 1] = value
 
     @classmethod
     def from_values(cls, v: Mapping[str, Any], robot: RobotParams, prefix: str = 'modal',
@@ -159,14 +239,6 @@ class ModalLoop:
             e[2] = 0.0
         return e
 
-    def _dither(self, t_s: float) -> float:
-        if self.dither_amplitude == 0.0:
-            return 0.0
-        if self.dither_t0_s is None:
-            self.dither_t0_s = t_s
-        return self.dither_amplitude * math.sin(2.0 * math.pi * self.dither_frequency_hz
-                                                * (t_s - self.dither_t0_s))
-
     def update(self, average_demand_m: float, average_feedforward: float,
                piston_position_m, t_s: float) -> np.ndarray:
         """Valve drives, shape (n_actuators,), for the average demand [m] and a drive
@@ -176,44 +248,14 @@ class ModalLoop:
         operations in the same order as the array form of :meth:`initialise`.
         """
         y = piston_position_m
-        if type(y) is not np.ndarray:
+        if type(y) is not np.ndarray or y.dtype != np.float64:
             y = np.asarray(y, dtype=float)
         if y.shape != (self.n,):
             raise ValueError(f'need {self.n} piston positions, got shape {y.shape}')
-        i1, i2 = self.legs
-        hip = self.hip
-        yl = y.tolist() if y.dtype == np.float64 else [float(v) for v in y]
-        y1, y2 = yl[i1], yl[i2]
-        yh = yl[hip] if hip is not None else 0.0
-        ya, yr = 0.5 * (y1 + y2), y1 - y2
-        self.last_modal_m = np.array([ya, yr, yh])
-        e0 = average_demand_m - ya
-        e1 = self.roll_demand_m - yr
-        e2 = self.hip_demand_m - yh if hip is not None else 0.0
-        kp0, kp1, kp2 = self._kp
-        ki0, ki1, ki2 = self._ki
-        g0, g1, g2 = self.integral_m_s.tolist()
-        u0 = kp0 * e0 + ki0 * g0 + average_feedforward           # (u_a, u_r, u_hip)
-        u1 = kp1 * e1 + ki1 * g1
-        u2 = kp2 * e2 + ki2 * g2
-        dither = self._dither(t_s)
-        r1 = u0 + 0.5 * u1 + dither
-        r2 = u0 - 0.5 * u1 + dither
-        lim = self.output_limit
-        leg_sat = abs(r1) > lim or abs(r2) > lim
-        decay, dt = self._decay, self.dt_s
-        if leg_sat:
-            g0, g1 = g0 * decay, g1 * decay
-        else:
-            g0, g1 = g0 + e0 * dt, g1 + e1 * dt
-        g2 = g2 * decay if hip is not None and abs(u2) > lim else g2 + e2 * dt
-        self.integral_m_s = np.array([g0, g1, g2])
-        raw = [0.0] * self.n
-        raw[i1] = min(max(r1, -lim), lim)
-        raw[i2] = min(max(r2, -lim), lim)
-        if hip is not None:
-            raw[hip] = min(max(u2, -lim), lim)
-        return np.array(raw)
+        out = np.empty(self.n)
+        modal_update(float(average_demand_m), float(average_feedforward), y, self.legs[0],
+                     self.legs[1], self._hip_index, float(t_s), self.params, self.state, out)
+        return out
 
     def initialise(self, last_drive, average_demand_m: float, average_feedforward: float,
                    piston_position_m, t_s: float) -> None:

@@ -16,10 +16,23 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from .._jit import njit
 from ..params import ParamSpec, ParamsError, RobotParams, validate
 from .base import ControlInput
 
 ENTRY_POINT_GROUP = 'bbh.controllers'
+
+
+@njit
+def clip_drive(drive, out) -> int:
+    """``out`` = ``drive`` clipped to [-1, 1] (n,); -1, or the index of the first
+    non-finite drive (``out`` then unspecified)."""
+    for i in range(drive.shape[0]):
+        v = drive[i]
+        if not math.isfinite(v):
+            return i
+        out[i] = -1.0 if v < -1.0 else 1.0 if v > 1.0 else v
+    return -1
 
 
 class RegistryError(RuntimeError):
@@ -158,12 +171,9 @@ class ControllerSwitcher:
         if drive.shape != (self.n_actuators,):
             raise ValueError(f'controller {self.active_name!r} returned {drive!r}; need '
                              f'{self.n_actuators} finite drives')
-        values = drive.tolist()
-        if not math.isfinite(sum(values)):      # else every value is finite
-            for v in values:
-                if not math.isfinite(v):
-                    raise ValueError(f'controller {self.active_name!r} returned {drive!r}; '
-                                     f'need {self.n_actuators} finite drives')
-        drive = np.array([-1.0 if v < -1.0 else 1.0 if v > 1.0 else v for v in values])
-        self.last_drive = drive
-        return drive
+        out = np.empty(self.n_actuators)
+        if clip_drive(drive, out) >= 0:
+            raise ValueError(f'controller {self.active_name!r} returned {drive!r}; '
+                             f'need {self.n_actuators} finite drives')
+        self.last_drive = out
+        return out

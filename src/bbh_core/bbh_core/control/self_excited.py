@@ -43,9 +43,39 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from .._jit import njit
 from ..params import ParamSpec, RobotParams
 from .filters import CommandFilter
-from .modal import ModalLoop, _sub, modal_specs
+from .modal import ModalLoop, _sub, modal_specs, modal_update
+
+# SelfExcitedController.state: F_0 set?, F_0 [N], command filter state z (x_d - offset) [m],
+# last demand x_d [m], last saturation input a, last command velocity u_v
+(SE_BIASED, SE_BIAS_N, SE_Z, SE_DEMAND_M, SE_SATURATION_INPUT, SE_COMMAND_VELOCITY) = range(6)
+N_SE = 6
+# SelfExcitedController.params: K_u, S, offset, and the command filter's ω, φ, (1 - φ)/ω
+(SP_GAIN, SP_LIMIT, SP_OFFSET, SP_OMEGA, SP_PHI, SP_FILTER_GAIN) = range(6)
+
+
+@njit
+def self_excited_command(force_n, prm, st):
+    """(x_d [m], u_v, a_s) of an engaged period for the leg force sum ``force_n`` [N], without
+    advancing the filter; records a and F_0-relative demand in ``st``."""
+    a = prm[SP_GAIN] * (force_n - st[SE_BIAS_N])
+    st[SE_SATURATION_INPUT] = a
+    a_s = min(prm[SP_LIMIT], max(-prm[SP_LIMIT], a))                   # eq 5-32
+    z = st[SE_Z]
+    return prm[SP_OFFSET] + z, a_s - prm[SP_OMEGA] * z, a_s            # eqs 5-27, 5-28
+
+
+@njit
+def self_excited_update(force_n, y, leg1, leg2, hip, t_s, prm, st, modal_prm, modal_st,
+                        out) -> None:
+    """One engaged period (F_0 set) in place: drives (n_actuators,) into ``out``."""
+    x_d, u_v, a_s = self_excited_command(force_n, prm, st)
+    st[SE_DEMAND_M] = x_d
+    st[SE_COMMAND_VELOCITY] = u_v
+    modal_update(x_d, u_v, y, leg1, leg2, hip, t_s, modal_prm, modal_st, out)  # eqs 5-29, 5-30
+    st[SE_Z] = prm[SP_PHI] * st[SE_Z] + prm[SP_FILTER_GAIN] * a_s      # CommandFilter.advance
 
 
 class SelfExcitedController:
@@ -65,14 +95,29 @@ class SelfExcitedController:
         self.force_gain_m_per_n = force_gain_m_per_n
         self.saturation_limit = saturation_limit
         self.offset_m = offset_m
-        self.cmd = CommandFilter(high_pass_cutoff_rad_s, loop.dt_s)
-        self.force_bias_n: float | None = None
+        self.cmd = CommandFilter(high_pass_cutoff_rad_s, loop.dt_s)   # its constants
         self.engage_s = engage_s
         self._bias_n = max(1, int(round(bias_window_s / loop.dt_s))) if bias_window_s > 0 else 0
         self._forces: list[float] = []
-        self.last_demand_m = offset_m
-        self.last_saturation_input = 0.0
-        self.last_command_velocity = 0.0
+        #: explicit state (SE_*), written in place; the attributes below are views of it
+        self.state = np.zeros(N_SE)
+        self.state[SE_DEMAND_M] = offset_m
+        self.params = np.array([force_gain_m_per_n, saturation_limit, offset_m,
+                                self.cmd.cutoff_rad_s, self.cmd.phi, self.cmd.gain])
+
+    @property
+    def force_bias_n(self) -> float | None:
+        """F_0 [N], None until engaged."""
+        return float(self.state[SE_BIAS_N]) if self.state[SE_BIASED] else None
+
+    @force_bias_n.setter
+    def force_bias_n(self, value: float | None) -> None:
+        self.state[SE_BIASED] = 0.0 if value is None else 1.0
+        self.state[SE_BIAS_N] = 0.0 if value is None else value
+
+    last_demand_m = property(lambda self: float(self.state[SE_DEMAND_M]))
+    last_saturation_input = property(lambda self: float(self.state[SE_SATURATION_INPUT]))
+    last_command_velocity = property(lambda self: float(self.state[SE_COMMAND_VELOCITY]))
 
     @classmethod
     def specs(cls, prefix: str = 'self_excited') -> list[ParamSpec]:
@@ -109,7 +154,7 @@ class SelfExcitedController:
 
     def reset(self) -> None:
         self.loop.reset()
-        self.cmd.reset(0.0)
+        self.state[SE_Z] = 0.0
         self.force_bias_n = None
         self._forces = []
 
@@ -123,15 +168,12 @@ class SelfExcitedController:
         self.force_bias_n = float(np.mean(self._forces)) if self._forces else \
             self._force_n(state)
         self._forces = []
-        self.cmd.reset(self.loop.modal_positions(state.piston_position_m)[0] - self.offset_m)
+        self.state[SE_Z] = float(self.loop.modal_positions(state.piston_position_m)[0]
+                                 - self.offset_m)
 
     def _command(self, state) -> tuple[float, float, float]:
         """(x_d [m], u_v [drive], a_s) of this period, without advancing the filter."""
-        a = self.force_gain_m_per_n * (self._force_n(state) - self.force_bias_n)
-        self.last_saturation_input = a
-        a_s = min(self.saturation_limit, max(-self.saturation_limit, a))   # eq 5-32
-        z, u_v = self.cmd.outputs(a_s)                                     # eqs 5-27, 5-28
-        return self.offset_m + z, u_v, a_s
+        return self_excited_command(self._force_n(state), self.params, self.state)
 
     def _holding(self, state, t_s: float) -> bool:
         """Before engage_s: remember the force for the bias window."""
@@ -144,17 +186,22 @@ class SelfExcitedController:
 
     def update(self, state, t_s: float) -> np.ndarray:
         if self._holding(state, t_s):
-            self.last_demand_m = self.offset_m
-            self.last_command_velocity = 0.0
+            self.state[SE_DEMAND_M] = self.offset_m
+            self.state[SE_COMMAND_VELOCITY] = 0.0
             return self.loop.update(self.offset_m, 0.0, state.piston_position_m, t_s)
         if self.force_bias_n is None:
             self._engage(state)
-        x_d, u_v, a_s = self._command(state)
-        self.last_demand_m = x_d
-        self.last_command_velocity = u_v
-        drive = self.loop.update(x_d, u_v, state.piston_position_m, t_s)   # eqs 5-29, 5-30
-        self.cmd.advance(a_s)
-        return drive
+        y = state.piston_position_m
+        if type(y) is not np.ndarray or y.dtype != np.float64:
+            y = np.asarray(y, dtype=float)
+        loop = self.loop
+        if y.shape != (loop.n,):
+            raise ValueError(f'need {loop.n} piston positions, got shape {y.shape}')
+        out = np.empty(loop.n)
+        self_excited_update(self._force_n(state), y, loop.legs[0], loop.legs[1],
+                            loop._hip_index, float(t_s), self.params, self.state, loop.params,
+                            loop.state, out)
+        return out
 
     def initialise_from(self, last_drive, state, t_s: float) -> None:
         if t_s < self.engage_s - 1e-12:
