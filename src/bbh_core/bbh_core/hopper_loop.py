@@ -38,10 +38,12 @@ import numpy as np
 
 from ._jit import njit
 from .control.base import control_input_from_estimate
-from .control.registry import ControllerSwitcher
+from .control.registry import ControllerSwitcher, clip_drive
+from .control.self_excited import SelfExcitedController, self_excited_update
 from .daq import MeasuredState, SensorEmulator, _analog_inputs, _dac_outputs, _encoder_counts
 from .encoders import decode_counts
 from .estimation import HopperEstimator, PitchFilter, estimator_specs
+from .estimation.estimator import O_HOPS
 from .experiments import SettleDamping
 from .hwio import HwIo, HwIoConfig, sample_to_si
 from .imu import ImuStreamDecoder, ImuStreamEmulator
@@ -193,11 +195,27 @@ class HopperLoop:
         self._truth = getattr(self.plant, 'sensed_truth', self.plant.snapshot)
         self.pending = sorted(schedule)
         self.k = 0
-        self.last_estimate = None
+        self._last_estimate = None
+        self._estimate_inputs = None       # (t_s, MeasuredState): last_estimate not built yet
         self.log: HopperTrace | None = None
         self.fast = isinstance(self.plant, RobotPlant) and not use_imu
         if self.fast:
             self._setup_fast_path()
+
+    @property
+    def last_estimate(self):
+        """The :class:`~bbh_core.estimation.HopperEstimate` of the last period (None before)."""
+        if self._estimate_inputs is not None:       # the fast path defers building it
+            t_s, m = self._estimate_inputs
+            self._last_estimate = self.estimator.estimate(t_s, m.piston_position_m,
+                                                          m.piston_pressure_pa, 0.0)
+            self._estimate_inputs = None
+        return self._last_estimate
+
+    @last_estimate.setter
+    def last_estimate(self, estimate) -> None:
+        self._last_estimate = estimate
+        self._estimate_inputs = None
 
     def _setup_fast_path(self) -> None:
         """Argument tuples of the compiled stages, over the objects' own (in-place) state."""
@@ -227,6 +245,7 @@ class HopperLoop:
         self._answer_tail = (cal.volts_per_unit_drive, cal.output_limit_v, cal._valve_ch,
                              lsb, low, high, self._safe_out, np.zeros(cal._n_analog_out),
                              self._valve_volts)
+        self._raw_drive = np.zeros(len(hw.names))
 
     def start_log(self, n_periods: int) -> None:
         """Preallocate the log for the next ``n_periods`` periods."""
@@ -347,11 +366,29 @@ class HopperLoop:
             hw.joint_angles_rad = hw.encoders._angles.copy()
         if timed:
             c3 = clock()
-        est = est_.update(t_s, measured.piston_position_m, measured.piston_pressure_pa,
-                          hw.joint_angles_rad if est_.needs_heel_angles else None, 0.0)
+        y, pr = est_.run_period(t_s, measured.piston_position_m, measured.piston_pressure_pa,
+                                hw.joint_angles_rad if est_.needs_heel_angles else None, 0.0)
         if timed:
             c4 = clock()
-        drive = self.switcher.update(control_input_from_estimate(est), t_s)
+        sw = self.switcher
+        ctrl = sw.active
+        if sw._pending is None and type(ctrl) is SelfExcitedController \
+                and ctrl.force_bias_n is not None:          # engaged: compiled period
+            loop = ctrl.loop
+            force = est_._out_force
+            self_excited_update(float(force[loop.legs[0]]) + float(force[loop.legs[1]]), y,
+                                loop.legs[0], loop.legs[1], loop._hip_index, t_s, ctrl.params,
+                                ctrl.state, loop.params, loop.state, self._raw_drive)
+            drive = np.empty(sw.n_actuators)
+            if clip_drive(self._raw_drive, drive) >= 0:
+                raise ValueError(f'controller {sw.active_name!r} returned '
+                                 f'{self._raw_drive!r}; need {sw.n_actuators} finite drives')
+            sw.last_drive = drive
+            self._estimate_inputs = (t_s, measured)
+        else:
+            est = est_.estimate(t_s, y, pr, 0.0)
+            drive = sw.update(control_input_from_estimate(est), t_s)
+            self.last_estimate = est
         if timed:
             c5 = clock()
         hw.on_command(k, drive)
@@ -371,7 +408,7 @@ class HopperLoop:
         if row >= 0:                             # the truth of period k, before integrating
             log_period(row, t_s, plant.y, plant._act_out, plant._spring_out, plant._foot_out,
                        plant._base_idx, plant._base_free, plant.tree.q_lock, plant._pinned,
-                       drive, est.spring_displacement_m, est.stance, est.hop_count,
+                       drive, est_._out_ls, est_._stance, int(est_._out_sc[O_HOPS]),
                        log.time_s, log.drive, log.piston_position_m, log.spring_extension_m,
                        log.estimated_spring_m, log.in_contact, log.stance, log.body_pose,
                        log.hop_count)
@@ -383,7 +420,6 @@ class HopperLoop:
             c7 = clock()
         if row >= 0:
             self._row = row + 1
-        self.last_estimate = est
         self.k = k + 1
         if timed:
             c8 = clock()

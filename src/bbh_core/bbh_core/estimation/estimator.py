@@ -411,8 +411,20 @@ class HopperEstimator:
                heel_angle_rad=None, body_pitch_rad: float = 0.0) -> HopperEstimate:
         """Estimate for the period at ``t_s`` [s]; see the module docstring for the inputs.
 
-        Plain-float arithmetic per leg: this runs once per 1 ms period.
+        :meth:`run_period` then :meth:`estimate`.
 
+        :raises ValueError: for wrongly sized or non-finite inputs.
+        """
+        y, p = self.run_period(t_s, piston_position_m, piston_pressure_pa, heel_angle_rad,
+                               body_pitch_rad)
+        return self.estimate(t_s, y, p, body_pitch_rad)
+
+    def run_period(self, t_s: float, piston_position_m, piston_pressure_pa,
+                   heel_angle_rad=None, body_pitch_rad: float = 0.0):
+        """Advance the estimator's state by the period at ``t_s`` (inputs as :meth:`update`);
+        the period's figures stay in the output arrays until the next call.
+
+        :returns: the positions and pressures as float arrays.
         :raises ValueError: for wrongly sized or non-finite inputs.
         """
         y = np.asarray(piston_position_m, dtype=float)
@@ -445,9 +457,15 @@ class HopperEstimator:
                                  f'heel {heel.tolist() if self.needs_heel_angles else None}, '
                                  f'pitch {body_pitch_rad}')
             raise ValueError(ct.buffer_full_message(ct.DEFAULT_CAPACITY, 0.1))
-        events = () if not n_events else tuple(
-            ct.event_from_row(i, self._events[i]) for i in range(self.n_legs)
-            if self._events[i, ct.EV_KIND] != ct.EV_NONE)
+        return y, p
+
+    def estimate(self, t_s: float, piston_position_m: np.ndarray, piston_pressure_pa: np.ndarray,
+                 body_pitch_rad: float = 0.0) -> HopperEstimate:
+        """The :class:`HopperEstimate` of the last :meth:`run_period` (its inputs again)."""
+        y, p = piston_position_m, piston_pressure_pa
+        ev = self._events
+        events = tuple(ct.event_from_row(i, ev[i]) for i in range(self.n_legs)
+                       if ev[i, ct.EV_KIND] != ct.EV_NONE)
         sc = self._out_sc.tolist()
         mx, my = sc[O_FOOT_MEAN_X], sc[O_FOOT_MEAN_Y]
         latest = self._det_state[int(sc[O_LATEST])].tolist()
