@@ -305,6 +305,22 @@ class AccumulatorLegSpring:
         return (self._v_unloaded - self.gas_volume_m3(piston_pressure_pa)) / self.ap
 
 
+@njit
+def hip_crank_angle_rad(actuator_position_m, base_x_m, base_y_m, rod_x_m, rod_y_m,
+                        mid_length_m, mid_angle_rad, slope_m_per_rad) -> float:
+    """:meth:`HipCrank.thigh_angle_rad`: 4 Newton steps on L(φ) = L_mid + y from the
+    linearised start; each step shares one cosine, sine and hypot between L and dL/dφ."""
+    target = mid_length_m + actuator_position_m
+    phi = mid_angle_rad + actuator_position_m / slope_m_per_rad
+    for _ in range(4):
+        c, s = math.cos(phi), math.sin(phi)
+        px, py = c * rod_x_m - s * rod_y_m, s * rod_x_m + c * rod_y_m
+        dx, dy = base_x_m - px, base_y_m - py
+        length = math.hypot(dx, dy)
+        phi -= (length - target) / (-(dx * -py + dy * px) / length)
+    return phi
+
+
 class HipCrank:
     """Hip (or BBH1 body) actuator → leg angle: the actuator pushes a crank pin on the thigh.
 
@@ -346,14 +362,5 @@ class HipCrank:
         Each Newton step is :meth:`length_m` and :meth:`_dlength` at the same φ,
         sharing one cosine, sine and hypot (the same operations).
         """
-        target = self.l_mid + actuator_position_m
-        phi = self.phi_mid + actuator_position_m / self.slope_m_per_rad
-        bx, by, rx, ry = self.bx, self.by, self.rx, self.ry
-        cos, sin, hypot = math.cos, math.sin, math.hypot
-        for _ in range(4):
-            c, s = cos(phi), sin(phi)
-            px, py = c * rx - s * ry, s * rx + c * ry
-            dx, dy = bx - px, by - py
-            length = hypot(dx, dy)
-            phi -= (length - target) / (-(dx * -py + dy * px) / length)
-        return phi
+        return hip_crank_angle_rad(float(actuator_position_m), self.bx, self.by, self.rx, self.ry,
+                                   self.l_mid, self.phi_mid, self.slope_m_per_rad)
