@@ -31,6 +31,7 @@ run any period; ``test_hopper_loop.py`` checks that both give the same bits.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
@@ -43,14 +44,16 @@ from .control.self_excited import SelfExcitedController, self_excited_update
 from .daq import MeasuredState, SensorEmulator, _analog_inputs, _dac_outputs, _encoder_counts
 from .encoders import decode_counts
 from .estimation import HopperEstimator, PitchFilter, estimator_specs
-from .estimation.estimator import O_HOPS
+from .estimation.estimator import NON_FINITE, O_HOPS, estimate_period
+from .estimation.kinematics import hip_crank_angle_rad
 from .experiments import SettleDamping
 from .hwio import HwIo, HwIoConfig, sample_to_si
 from .imu import ImuStreamDecoder, ImuStreamEmulator
 from .params import RobotParams, validate
 from .plant import make_plant
-from .robots import O_PC, O_Y, RobotPlant
-from .safety import NULL_WATCHDOG, dither_volts, safe_drive
+from .robots import O_PC, O_Y, RobotPlant, integrate_period
+from .safety import (NULL_WATCHDOG, SS_FAULTED, SS_LAST_COMMAND, accept_command, dither_volts,
+                     safe_drive)
 
 #: Stages of one period, in order, as :meth:`HopperLoop.step` times them.
 STAGES = ('ground_truth_snapshot', 'sensor_emulation', 'hw_calibration_in', 'estimator',
@@ -130,6 +133,109 @@ def log_period(row, t_s, ystate, act_out, spring_out, foot_out, base_idx, base_f
     for i in range(3):
         pose_log[row, i] = ystate[base_idx[i]] if base_free[i] else q_lock[i]
     hops_log[row] = hop_count
+
+
+# run_periods() outcome, info[I_CODE]
+(RUN_DONE, RUN_SENSOR_FAULT, RUN_ESTIMATOR_ERROR, RUN_CONTROLLER_NON_FINITE, RUN_PLANT_FELL,
+ RUN_PLANT_DIVERGED) = range(6)
+(I_DONE, I_CODE, I_DETAIL, I_REFUSALS) = range(4)
+# hip constants of run_periods(): crank points, mid length and angle, slope, fixed angle
+(H_BX, H_BY, H_RX, H_RY, H_LMID, H_PHIMID, H_SLOPE, H_FIXED_ANGLE) = range(8)
+
+
+@njit
+def run_periods(n_max, k0, dt_s, sense, hip_index, hipc, est, legs, se_prm, se_st, modal_prm,
+                modal_st, raw_drive, clipped, drive, safety_state, stored_drive, watchdog_periods, edge_m,
+                dither_amplitude_v, dither_hz, answer, plant, row0, logs, info) -> None:
+    """Up to ``n_max`` whole periods k0, k0 + 1, ... of :meth:`HopperLoop._step_fast` with
+    the engaged self-excited controller, in one compiled loop (the same kernels in the same
+    order).  Stops after a period that latched a fault (Python words the cause) and before
+    finishing one that fails (Python raises); ``info`` (4,) int64 gets the periods done, the
+    RUN_* outcome, its detail (fault index) and the soft-limit refusals.
+
+    The groups are tuples: ``sense`` as :func:`sense_and_sample`'s arguments, ``est`` the
+    estimator's (cfg, leg_index, kin, areas, filt, det_prm, det_state, det_buf, out,
+    stance, events, no_legs), ``answer`` :func:`answer_volts`'s last nine, ``plant``
+    (ystate, backlash, n_substeps, the 16 model arrays, anchors, flags, work, saved,
+    act_out, spring_out, foot_out, energy, base_y_free, base_y_index), ``logs`` the
+    HopperTrace arrays and the base pose lookups.
+    """
+    (cfg, leg_index, kin, areas, filt, det_prm, det_state, det_buf, out, stance, events,
+     no_legs) = est
+    (ystate, backlash, n_substeps, n, parent, jtype, origin, angle0, axis, dof, q_lock,
+     columns, mass, com, inertia, act, springs, feet, ground, anchors, flags, work, saved,
+     act_out, spring_out, foot_out, energy, base_y_free, base_y_index) = plant
+    (time_log, drive_log, position_log, spring_log, est_spring_log, contact_log, stance_log,
+     pose_log, hops_log, base_idx, base_free, pinned) = logs
+    (vpd, limit_v, valve_ch, lsb, low_v, high_v, safe_out, dac_out, valve_volts) = answer
+    y_meas, p_meas, angles = sense[14], sense[15], sense[19]
+    na = y_meas.shape[0]
+    nl = leg_index.shape[0]
+    articulated = cfg[2] > 0.5
+    heel = angles if articulated else no_legs
+    leg1, leg2 = legs[0], legs[1]
+    modal_hip = legs[2]
+    info[I_DONE] = 0
+    info[I_CODE] = RUN_DONE
+    info[I_REFUSALS] = 0
+    for j in range(n_max):
+        k = k0 + j
+        t_s = k * dt_s
+        fault = sense_and_sample(sense[0], sense[1], sense[2], sense[3], sense[4], sense[5],
+                                 sense[6], sense[7], sense[8], sense[9], sense[10], sense[11],
+                                 sense[12], sense[13], sense[14], sense[15], sense[16],
+                                 sense[17], sense[18], sense[19])
+        if fault >= 0:                           # latched here, worded by the caller
+            safety_state[SS_FAULTED] = 1
+            info[I_CODE] = RUN_SENSOR_FAULT
+            info[I_DETAIL] = fault
+        if hip_index >= 0:
+            phi = hip_crank_angle_rad(y_meas[hip_index], hipc[H_BX], hipc[H_BY], hipc[H_RX],
+                                      hipc[H_RY], hipc[H_LMID], hipc[H_PHIMID], hipc[H_SLOPE])
+        else:
+            phi = hipc[H_FIXED_ANGLE]
+        ne = estimate_period(t_s, y_meas, p_meas, heel, 0.0, 1.0, 0.0, phi, no_legs, cfg,
+                             leg_index, kin, areas, filt, det_prm, det_state, det_buf, out,
+                             stance, events)
+        if ne < 0:
+            info[I_CODE] = RUN_ESTIMATOR_ERROR
+            info[I_DETAIL] = ne
+            return
+        self_excited_update(out[na + leg1] + out[na + leg2], y_meas, leg1, leg2, modal_hip,
+                            t_s, se_prm, se_st, modal_prm, modal_st, raw_drive)
+        if clip_drive(raw_drive, clipped) >= 0:
+            info[I_CODE] = RUN_CONTROLLER_NON_FINITE
+            return
+        for i in range(na):
+            drive[i] = clipped[i]
+        safety_state[SS_LAST_COMMAND] = k                 # SafetySupervisor.record_command
+        accept_command(drive, stored_drive)
+        dither = 0.0 if dither_amplitude_v == 0.0 else dither_amplitude_v * math.sin(
+            2.0 * math.pi * dither_hz * k * dt_s)         # safety.dither_volts
+        r = answer_volts(k, safety_state, stored_drive, y_meas, watchdog_periods, edge_m,
+                         dither, vpd, limit_v, valve_ch, lsb, low_v, high_v, safe_out,
+                         dac_out, valve_volts)
+        if r > 0:                    # (the command of k was just recorded: no watchdog trip)
+            info[I_REFUSALS] += r
+        row = row0 + j
+        if row0 >= 0 and row < time_log.shape[0]:
+            log_period(row, t_s, ystate, act_out, spring_out, foot_out, base_idx, base_free,
+                       q_lock, pinned, drive, out[2 * na:2 * na + nl], stance,
+                       int(out[2 * na + 4 * nl + O_HOPS]), time_log, drive_log, position_log,
+                       spring_log, est_spring_log, contact_log, stance_log, pose_log, hops_log)
+        ok = integrate_period(ystate, backlash, valve_volts, n_substeps, dt_s, n, parent,
+                              jtype, origin, angle0, axis, dof, q_lock, columns, mass, com,
+                              inertia, act, springs, feet, ground, anchors, flags, work, saved,
+                              act_out, spring_out, foot_out, energy)
+        if ok and base_y_free and ystate[base_y_index] < 0.0:
+            info[I_CODE] = RUN_PLANT_FELL
+            return
+        if not ok:
+            info[I_CODE] = RUN_PLANT_DIVERGED
+            return
+        info[I_DONE] = j + 1
+        if info[I_CODE] != RUN_DONE:
+            return
 
 
 def hw_config(hw_values: Mapping[str, Any]) -> HwIoConfig:
@@ -384,11 +490,10 @@ class HopperLoop:
                 raise ValueError(f'controller {sw.active_name!r} returned '
                                  f'{self._raw_drive!r}; need {sw.n_actuators} finite drives')
             sw.last_drive = drive
-            self._estimate_inputs = (t_s, measured)
+            est = None
         else:
             est = est_.estimate(t_s, y, pr, 0.0)
             drive = sw.update(control_input_from_estimate(est), t_s)
-            self.last_estimate = est
         if timed:
             c5 = clock()
         hw.on_command(k, drive)
@@ -420,6 +525,10 @@ class HopperLoop:
             c7 = clock()
         if row >= 0:
             self._row = row + 1
+        if est is None:
+            self._estimate_inputs = (t_s, measured)       # built on access (last_estimate)
+        else:
+            self.last_estimate = est
         self.k = k + 1
         if timed:
             c8 = clock()
@@ -432,10 +541,127 @@ class HopperLoop:
             stage_ns[6] += c7 - c6b
             stage_ns[7] += (c8 - c7) + (c6b - c6)
 
+    def _batch_ready(self) -> bool:
+        """Whether :func:`run_periods` can run the next periods: the fast path, articulated
+        legs, and the self-excited controller engaged with no switch pending."""
+        sw = self.switcher
+        return (self.fast and self.estimator.leg_kind == 'articulated' and sw._pending is None
+                and type(sw.active) is SelfExcitedController
+                and sw.active.force_bias_n is not None)
+
+    def _batch_args(self):
+        """The argument groups of :func:`run_periods` (all views of the objects' state)."""
+        if getattr(self, '_batch', None) is None:
+            plant, hw, est = self.plant, self.hw, self.estimator
+            ctrl = self.switcher.active
+            crank = est.hip_crank
+            hipc = np.zeros(8)
+            if crank is not None:
+                hipc[:7] = (crank.bx, crank.by, crank.rx, crank.ry, crank.l_mid, crank.phi_mid,
+                            crank.slope_m_per_rad)
+            hipc[H_FIXED_ANGLE] = est.thigh_mid_rad
+            est_args = (est._cfg, est.leg_index, est._kin, est._areas, est._filt, est._det_prm,
+                        est._det_state, est._det_buf, est._out, est._stance, est._events,
+                        est._no_legs)
+            plant_args = (plant.y, plant.backlash_a, plant.n_substeps, *plant._kernel_args,
+                          plant.anchors, plant.contact_flags, plant._work, plant._saved,
+                          plant._act_out, plant._spring_out, plant._foot_out, plant._energy,
+                          bool(plant._base_free[1]), int(plant._base_idx[1]))
+            legs = (ctrl.loop.legs[0], ctrl.loop.legs[1], ctrl.loop._hip_index)
+            self._batch = (ctrl, -1 if est.hip_index is None else int(est.hip_index), hipc,
+                           est_args, legs, plant_args)
+        return self._batch
+
+    def advance(self, n_periods: int) -> None:
+        """Run ``n_periods`` periods: :meth:`step` by step, or many in one compiled call
+        (:func:`run_periods`) while the self-excited controller is engaged and no switch
+        or settling change is due.  Same results as calling :meth:`step` that often.
+
+        :raises bbh_core.plant.PlantDivergedError, ValueError: as :meth:`step`.
+        """
+        end = self.k + int(n_periods)
+        while self.k < end:
+            if not self._batch_ready():
+                self.step()
+                continue
+            ctrl, hip_index, hipc, est_args, legs, plant_args = self._batch_args()
+            if ctrl is not self.switcher.active:
+                self._batch = None
+                continue
+            k0 = self.k
+            n = end - k0
+            if self.pending:                      # stop before the next scheduled switch
+                n = min(n, max(1, int(math.ceil(self.pending[0][0] / self.dt_s - 1e-9)) - k0))
+                if k0 * self.dt_s >= self.pending[0][0] - 1e-12:
+                    self.step()
+                    continue
+            settle = self.settle
+            if settle.active and (settle._saved is not None or k0 == 0):
+                self.step()                       # the settling damping changes at a period
+                continue
+            self._run_batch(k0, n, ctrl, hip_index, hipc, est_args, legs, plant_args)
+
+    def _run_batch(self, k0, n, ctrl, hip_index, hipc, est_args, legs, plant_args) -> None:
+        plant, hw, est = self.plant, self.hw, self.estimator
+        safety, cal = hw.safety, hw.calibration
+        if not plant._outputs_fresh:
+            plant._evaluate()
+        log = self.log
+        row0 = self._row if log is not None else -1
+        logs = (log.time_s, log.drive, log.piston_position_m, log.spring_extension_m,
+                log.estimated_spring_m, log.in_contact, log.stance, log.body_pose,
+                log.hop_count) if log is not None else self._no_log()
+        info = np.zeros(4, dtype=np.int64)
+        drive = self.switcher.last_drive.copy()
+        run_periods(n, k0, self.dt_s, self._sense_args, hip_index, hipc, est_args, legs,
+                    ctrl.params, ctrl.state, ctrl.loop.params, ctrl.loop.state, self._raw_drive,
+                    np.zeros(len(hw.names)), drive, safety.state, safety._drive,
+                    safety.limits.watchdog_periods, safety.edge_m, hw.dither_amplitude_v,
+                    hw.config.dither_frequency_hz, self._answer_tail, plant_args, row0,
+                    (*logs, plant._base_idx, plant._base_free, plant._pinned), info)
+        done, code = int(info[I_DONE]), int(info[I_CODE])
+        # the objects' derived attributes, as step() leaves them
+        safety.counters.soft_limit_refusals += int(info[I_REFUSALS])
+        measured = MeasuredState(hw._y.copy(), hw._p.copy())
+        hw.measured = measured
+        if self._decodes:
+            hw.joint_angles_rad = hw.encoders._angles.copy()
+        hw.last_drive = self._safe_out.copy()
+        self.switcher.last_drive = drive
+        plant.period_index += done
+        plant.time_s = plant.period_index * self.dt_s
+        plant._outputs_fresh = done > 0 or plant._outputs_fresh
+        self.k = k0 + done
+        if log is not None:
+            self._row = min(self._row + done, len(log.time_s))
+        if code in (RUN_DONE, RUN_SENSOR_FAULT):
+            self._estimate_inputs = ((self.k - 1) * self.dt_s, measured)
+        else:
+            self.last_estimate = None            # the run ends with an exception
+        if code == RUN_SENSOR_FAULT:
+            safety.sensor_fault(self.k - 1, int(info[I_DETAIL]), hw._pot_v, hw._p_v)
+        elif code == RUN_ESTIMATOR_ERROR:
+            # the same check again, in Python, raises the estimator's own error
+            est.run_period(self.k * self.dt_s, hw._y, hw._p, hw.joint_angles_rad, 0.0)
+            raise RuntimeError(f'estimator error {int(info[I_DETAIL])} not reproduced')
+        elif code == RUN_CONTROLLER_NON_FINITE:
+            raise ValueError(f'controller {self.switcher.active_name!r} returned '
+                             f'{self._raw_drive!r}; need {len(hw.names)} finite drives')
+        elif code in (RUN_PLANT_FELL, RUN_PLANT_DIVERGED):
+            plant.raise_step_failure(code == RUN_PLANT_FELL, self._valve_volts)
+
+    def _no_log(self):
+        if getattr(self, '_empty_log', None) is None:
+            na, nl = len(self.robot.actuators), self.estimator.n_legs
+            z = np.zeros
+            self._empty_log = (z(0), z((0, na)), z((0, na)), z((0, nl)), z((0, nl)),
+                               z((0, nl), dtype=bool), z((0, nl), dtype=bool), z((0, 3)),
+                               z(0, dtype=np.int64))
+        return self._empty_log
+
     def run(self, duration_s: float) -> HopperTrace:
-        """Step ``duration_s`` [s] of periods with logging; returns the log of them."""
+        """Run ``duration_s`` [s] of periods with logging (:meth:`advance`); returns the log."""
         n = int(round(duration_s / self.dt_s))
         self.start_log(n)
-        for _ in range(n):
-            self.step()
+        self.advance(n)
         return self.log

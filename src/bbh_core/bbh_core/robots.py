@@ -826,32 +826,39 @@ class RobotPlant:
                              f'{", ".join(self.robot.actuator_names)}')
         if not math.isfinite(sum(volts.tolist())):
             volts = np.where(np.isfinite(volts), volts, 0.0)
-        n = self.n
         self._outputs_fresh = False
         ok = integrate_period(self.y, self.backlash_a, volts, self.n_substeps, self.dt_s,
                               *self._kernel_args, self.anchors, self.contact_flags, self._work,
                               self._saved, self._act_out, self._spring_out, self._foot_out,
                               self._energy)
         fell = ok and self._base_free[1] and self.y[self._base_idx[1]] < 0.0
+        if fell or not ok:
+            self.raise_step_failure(fell, volts)
+        self._outputs_fresh = True
+        self.period_index += 1
+        self.time_s = self.period_index * self.dt_s
+
+    def raise_step_failure(self, fell: bool, volts: np.ndarray) -> None:
+        """After a failed :func:`integrate_period` of the current period: restore the state
+        from before it and raise.
+
+        :raises PlantDivergedError: always; ``fell``: the hip went below the ground.
+        """
+        from .plant import PlantDivergedError
+        n = self.n
         if fell:
-            from .plant import PlantDivergedError
             self._restore_saved()
             raise PlantDivergedError(
                 f'robot fell in period {self.period_index} (t = {self.time_s:.3f} s): the hip '
                 f'joint went below the ground (body pitch {self.base_pose_of(self.y)[2]:.2f} rad);'
                 ' only the feet touch the ground in this model')
-        if not ok:
-            from .plant import PlantDivergedError
-            bad = self.y.copy()
-            self._restore_saved()
-            raise PlantDivergedError(
-                f'robot plant diverged in period {self.period_index} (t = {self.time_s:.3f} s): '
-                f'q = {np.round(bad[:n], 4).tolist()}, qd = {np.round(bad[n:2 * n], 2).tolist()}, '
-                f'pressures = {np.round(bad[2 * n + 2::3] / 1e5, 1).tolist()} bar, '
-                f'drive {volts.tolist()} V')
-        self._outputs_fresh = True
-        self.period_index += 1
-        self.time_s = self.period_index * self.dt_s
+        bad = self.y.copy()
+        self._restore_saved()
+        raise PlantDivergedError(
+            f'robot plant diverged in period {self.period_index} (t = {self.time_s:.3f} s): '
+            f'q = {np.round(bad[:n], 4).tolist()}, qd = {np.round(bad[n:2 * n], 2).tolist()}, '
+            f'pressures = {np.round(bad[2 * n + 2::3] / 1e5, 1).tolist()} bar, '
+            f'drive {volts.tolist()} V')
 
     def _restore_saved(self) -> None:
         """Put the state back to before the last integrate_period (its ``saved`` buffer)."""

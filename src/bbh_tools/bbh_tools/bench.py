@@ -188,6 +188,13 @@ def bench_hopping(root: pathlib.Path, duration_s: float,
     the worst body pitch, the lowest hip height, the estimator's lift-offs
     and the share of periods with both feet on the ground.
 
+    The real-time factor is that of :meth:`HopperLoop.advance` (the episode in
+    compiled batches once the controller is engaged, as ``HopperLoop.run`` and
+    ``./bbh run --in-process`` run it); the same episodes run period by period
+    through the compiled stages (``step``) and object by object (``fast`` off:
+    the calls the nodes make) give ``stepped_real_time_factor`` and
+    ``objects_real_time_factor``, side by side.  The per-stage costs are of ``step``.
+
     :returns: ``real_time_factor``, ``wall_s``, ``sim_s``, ``episodes``,
         ``stage_us`` (mean wall time per period of each stage [us]) and ``state``.
     """
@@ -198,16 +205,27 @@ def bench_hopping(root: pathlib.Path, duration_s: float,
     warmup_s = time.perf_counter() - t0
     n = int(round(episode_s / loop.dt_s))
     episodes = max(1, int(math.ceil(duration_s / episode_s - 1e-9)))
-    wall = cpu = 0.0
-    for _ in range(episodes):
-        loop = hopping_loop(root)
-        loop.start_log(n)
-        step = loop.step
-        t0, c0 = time.perf_counter(), time.process_time()
-        for _ in range(n):
-            step()
-        wall += time.perf_counter() - t0
-        cpu += time.process_time() - c0
+
+    def timed(mode: str) -> tuple[float, float]:
+        """(wall, CPU) [s] of the episodes in one way of running the loop."""
+        wall = cpu = 0.0
+        for _ in range(episodes):
+            loop = hopping_loop(root)
+            loop.start_log(n)
+            loop.fast = mode != 'objects'
+            t0, c0 = time.perf_counter(), time.process_time()
+            if mode == 'batched':
+                loop.advance(n)            # compiled batches while the controller is engaged
+            else:
+                step = loop.step
+                for _ in range(n):
+                    step()
+            wall += time.perf_counter() - t0
+            cpu += time.process_time() - c0
+        return wall, cpu
+
+    wall, cpu = timed('batched')
+    by_mode = {m: timed(m)[0] for m in ('stepped', 'objects')}
     stage_ns = np.zeros(len(STAGES))
     pitch, height, hops, contact = [], [], [], []
     clock = time.perf_counter_ns
@@ -225,6 +243,8 @@ def bench_hopping(root: pathlib.Path, duration_s: float,
     return {'robot': loop.robot.name, 'rig': loop.robot.rig.kind,
             'controller': loop.switcher.active_name, 'sim_s': sim, 'wall_s': wall,
             'real_time_factor': sim / wall, 'cpu_real_time_factor': sim / cpu,
+            'stepped_real_time_factor': sim / by_mode['stepped'],
+            'objects_real_time_factor': sim / by_mode['objects'],
             'warmup_s': warmup_s, 'episodes': episodes,
             'episode_s': n * loop.dt_s,
             'stage_us': {k: v / (episodes * n) / 1e3 for k, v in zip(STAGES, stage_ns)},
@@ -354,7 +374,11 @@ def format_report(report: dict[str, Any]) -> str:
                       f'{_fmt(ip["real_time_factor"])}x / {_fmt(ip["cpu_real_time_factor"])}x, '
                       f'BBH2 planar hopping {_fmt(hp["real_time_factor"])}x / '
                       f'{_fmt(hp["cpu_real_time_factor"])}x',
-                      '  cost per control period [us]:']
+                      '  BBH2 hopping, same episodes, by way of running (wall): compiled batches '
+                      f'(HopperLoop.advance) {_fmt(hp["real_time_factor"])}x, period by period '
+                      f'(step, compiled stages) {_fmt(hp["stepped_real_time_factor"])}x, object '
+                      f'by object (the nodes\' calls) {_fmt(hp["objects_real_time_factor"])}x',
+                      '  cost per control period [us] (step, compiled stages):']
             for k, v in hp['stage_us'].items():
                 lines.append(f'    {k:28s} {_fmt(v, 2):>9s}')
             lines.append(f'    {"sum":28s} {_fmt(sum(hp["stage_us"].values()), 2):>9s}')

@@ -155,13 +155,13 @@ def run_landing_graph(sc: scenarios.Scenario, run_dir: pathlib.Path, domain: int
 # --------------------------------------------------------------------------- in-process runs
 
 def in_process_loop(sc: scenarios.Scenario, value: Any = None, robot_changes=None,
-                    controller_changes=None):
+                    controller_changes=None, hw_changes=None):
     """The :class:`~bbh_core.hopper_loop.HopperLoop` of ``sc``'s estimator-chain graph.
 
     The objects the graph's nodes build from the same flat parameters (params
     files + overlay + sweep ``value``), stepped in one process without ROS.
-    ``robot_changes`` / ``controller_changes``: flat keys overriding those
-    values (``./bbh bench`` puts the robot on the planar rig this way).
+    ``robot_changes`` / ``controller_changes`` / ``hw_changes``: flat keys
+    overriding those values (``./bbh bench`` puts the robot on the planar rig this way).
     """
     from bbh_core.hopper_loop import HopperLoop
     from bbh_core.params import RobotParams, is_robot_key
@@ -175,8 +175,10 @@ def in_process_loop(sc: scenarios.Scenario, value: Any = None, robot_changes=Non
     ctrl.update(controller_changes or {})
     est = sc.node_values('bbh_estimator', value)
     from bbh_core.experiments import parse_schedule
+    hw = sc.node_values('bbh_hw', value)
+    hw.update(hw_changes or {})
     return HopperLoop(RobotParams.from_values(robot_values), ctrl, est,
-                      sc.node_values('bbh_hw', value), ctrl['controller'],
+                      hw, ctrl['controller'],
                       parse_schedule(ctrl.get('switch_schedule', [])),
                       settle_s=float(sim.get('settle_s', 0.0)),
                       use_imu=bool(est.get('use_imu', False)))

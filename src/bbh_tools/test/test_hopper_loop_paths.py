@@ -1,15 +1,18 @@
-"""The in-process loop's compiled fast path against its object-by-object path, bit for bit.
+"""The in-process loop's compiled paths against its object-by-object path, bit for bit.
 
-``HopperLoop.fast`` runs the sensors + hw input and the hw output as compiled calls on the
-objects' own explicit state; the slow path calls the objects' methods (what the nodes
-call).  Both must give the same log, estimates, plant state and safety state, and since
-the state is explicit either path can take over at any period.
+``HopperLoop.fast`` runs each stage as compiled calls on the objects' own explicit state;
+``HopperLoop.advance`` runs whole periods in compiled batches while the self-excited
+controller is engaged; with ``fast`` off the loop calls the objects' methods (what the
+nodes call).  All must give the same log, estimates, plant state and safety state, also
+through a fall and a latched sensor fault, and since the state is explicit either path
+can take over at any period.
 """
 import pathlib
 
 import numpy as np
 import pytest
 
+from bbh_core.plant import PlantDivergedError
 from bbh_tools import scenarios
 from bbh_tools.bench import hopping_loop
 from bbh_tools.scenario_runner import in_process_loop
@@ -76,3 +79,64 @@ def test_fast_path_needs_a_robot_plant_without_the_imu():
     loop = in_process_loop(scenarios.load(ROOT, 'bbh2_planar_landing'))
     assert loop.use_imu and not loop.fast
     assert _planar().fast
+
+
+def _advance(loop, n):
+    loop.start_log(n)
+    loop.advance(n)
+    e = loop.last_estimate
+    return loop, [(e.spring_displacement_m.copy(), e.piston_velocity_m_s.copy(),
+                   e.foot_position_m.copy(), e.stance.copy(), e.hop_count, repr(e.events))]
+
+
+@pytest.mark.parametrize('make, n', [(_planar, 600), (_vertical, 2500)])
+def test_compiled_batches_equal_the_object_path(make, n):
+    """advance(): the vertical run stands (held, period by period) for 2 s, then hops in
+    batches; the last estimate is built from the batch's final state."""
+    slow, estimates = _run(make(), n, fast_from=None)
+    batched = _advance(make(), n)
+    assert batched[0].log.hop_count[-1] >= 1
+    _assert_same((slow, estimates[-1:]), batched)
+
+
+def test_a_fall_in_a_batch_is_the_fall_of_the_object_path():
+    """The planar robot (no balance control) falls at about 0.96 s: the same error, at the
+    same period, with the plant restored to before it, either way."""
+    errors, loops = [], []
+    for batched in (False, True):
+        loop = _planar()
+        loop.start_log(1500)
+        with pytest.raises(PlantDivergedError, match='robot fell in period') as exc:
+            if batched:
+                loop.advance(1500)
+            else:
+                loop.fast = False
+                for _ in range(1500):
+                    loop.step()
+        errors.append(str(exc.value))
+        loops.append(loop)
+    assert errors[0] == errors[1]
+    assert loops[0].k == loops[1].k and 900 < loops[0].k < 1100
+    assert np.array_equal(loops[0].plant.y, loops[1].plant.y)
+    k = loops[0].k                               # rows of the periods done
+    assert np.array_equal(loops[0].log.body_pose[:k], loops[1].log.body_pose[:k])
+    assert np.array_equal(loops[0].log.drive[:k], loops[1].log.drive[:k])
+
+
+def test_a_sensor_fault_latches_the_same_way_in_a_batch():
+    """A sensor tolerance of -1 V narrows the pressure range to 1-4 V: the first touchdown
+    peak (period 96) latches a fault inside a batch; the valves go to null at the same
+    period with the same cause and counts (one per period out of range) either way."""
+    def faulty():
+        return in_process_loop(scenarios.load(ROOT, 'bbh2_self_excited'), 0.02,
+                               controller_changes={'self_excited.engage_s': 0.0,
+                                                   'self_excited.bias_window_s': 0.0},
+                               hw_changes={'sensor_tolerance_v': -1.0})
+    slow, est = _run(faulty(), 800, fast_from=None)
+    batched = _advance(faulty(), 800)
+    s, b = slow.hw.safety, batched[0].hw.safety
+    assert s.fault is not None and 'pressure reads' in s.fault and 50 < s.fault_period < 200
+    assert (s.fault, s.fault_period, s.counters) == (b.fault, b.fault_period, b.counters)
+    assert s.counters.sensor_faults > 1
+    assert np.all(slow.hw.last_drive == 0.0) and np.all(batched[0]._valve_volts == 0.0)  # null
+    _assert_same((slow, est[-1:]), batched)
