@@ -354,7 +354,9 @@ def integrate_period(ystate, backlash_a, drive_volts, n_substeps, dt_s, n, paren
     ``saved`` (:func:`saved_size`,): receives the state before the step,
     [ystate, backlash_a, anchors (row-major), flags].  On success the ground-truth
     outputs of the new state are written to ``act_out``, ``spring_out``,
-    ``foot_out`` and ``energy`` (as :func:`evaluate_outputs`).
+    ``foot_out`` (as :func:`evaluate_outputs`); ``energy`` is left incomplete (NaN
+    kinetic and gravity terms: the mass matrix is not evaluated again), so
+    energies come from :func:`evaluate_outputs` only.
     """
     na = act.shape[0]
     ny = ystate.shape[0]
@@ -410,7 +412,7 @@ def integrate_period(ystate, backlash_a, drive_volts, n_substeps, dt_s, n, paren
             return False
     _outputs(ystate, n, parent, jtype, origin, angle0, axis, dof, q_lock, columns, mass, com,
              inertia, act, springs, feet, ground, anchors, flags, act_out, spring_out, foot_out,
-             energy, scratch)
+             energy, scratch, False)
     return True
 
 
@@ -427,14 +429,14 @@ def evaluate_outputs(ystate, n, parent, jtype, origin, angle0, axis, dof, q_lock
     scratch of :func:`work_size` entries."""
     _outputs(ystate, n, parent, jtype, origin, angle0, axis, dof, q_lock, columns, mass, com,
              inertia, act, springs, feet, ground, anchors, flags, act_out, spring_out, foot_out,
-             energy, _scratch(work, parent.shape[0], n))
+             energy, _scratch(work, parent.shape[0], n), True)
 
 
 @njit_inline
 def _outputs(ystate, n, parent, jtype, origin, angle0, axis, dof, q_lock, columns, mass, com,
              inertia, act, springs, feet, ground, anchors, flags, act_out, spring_out, foot_out,
-             energy, scratch) -> None:
-    """Ground-truth outputs at the current state.
+             energy, scratch, with_energy) -> None:
+    """Ground-truth outputs at the current state (``energy`` too if ``with_energy``).
 
     ``act_out`` (na, N_ACT_OUT); ``spring_out`` (ns, 2) [extension m, tension N];
     ``foot_out`` (nf, 6) [x, y, vx, vy, F_t, F_n]; ``energy`` (N_ENERGY,) [J]
@@ -448,20 +450,23 @@ def _outputs(ystate, n, parent, jtype, origin, angle0, axis, dof, q_lock, column
     qd = ystate[n:2 * n]
     tree_kinematics(parent, jtype, origin, angle0, axis, dof, q_lock, q, qd, phi, org, omega,
                     vorg, aorg, jo, jw)
-    mass_matrix_and_bias(mass, com, inertia, 0.0, phi, org, omega, vorg, aorg, jo, jw, columns,
-                         mm, hh, p1, v1, a1, j1)
     for i in range(N_ENERGY):
         energy[i] = 0.0
-    ke = 0.0
-    for r in range(n):
-        for c in range(n):
-            ke += 0.5 * qd[r] * mm[r, c] * qd[c]
-    energy[0] = ke
-    for i in range(nb):
-        if mass[i] > 0.0:
-            point_kinematics(i, com[i, 0], com[i, 1], phi, org, omega, vorg, aorg, jo, jw, p1,
-                             v1, a1, j1)
-            energy[1] += mass[i] * ground[G_GRAV] * p1[1]
+    if with_energy:
+        mass_matrix_and_bias(mass, com, inertia, 0.0, phi, org, omega, vorg, aorg, jo, jw,
+                             columns, mm, hh, p1, v1, a1, j1)
+        ke = 0.0
+        for r in range(n):
+            for c in range(n):
+                ke += 0.5 * qd[r] * mm[r, c] * qd[c]
+        energy[0] = ke
+        for i in range(nb):
+            if mass[i] > 0.0:
+                point_kinematics(i, com[i, 0], com[i, 1], phi, org, omega, vorg, aorg, jo, jw,
+                                 p1, v1, a1, j1)
+                energy[1] += mass[i] * ground[G_GRAV] * p1[1]
+    else:                    # integrate_period: only evaluate_outputs() reports the energy
+        energy[0] = energy[1] = np.nan
     for a in range(act.shape[0]):
         prm = act[a]
         length, rate = _two_point(int(prm[A_BB]), prm[A_BX], prm[A_BY], int(prm[A_RB]),
