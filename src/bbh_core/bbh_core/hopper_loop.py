@@ -21,13 +21,22 @@ graph ``./bbh demo`` runs (sim -> hw -> estimator -> controller -> hw -> sim):
 The objects are the ones the nodes build, from the same flat parameters, so
 the loop is the demo without the message passing.
 
-Fast path (a :class:`~bbh_core.robots.RobotPlant` without the IMU): stages 2-3
-run as one compiled call (:func:`sense_and_sample`) and stage 6 as another
-(:func:`answer_volts`), both composed of the compiled kernels the objects
-themselves run (``daq._analog_inputs``, ``daq._encoder_counts``,
-``hwio.sample_to_si``, ``encoders.decode_counts``, ``safety.safe_drive``,
-``daq._dac_outputs``) on the objects' own explicit state, so either path can
-run any period; ``test_hopper_loop.py`` checks that both give the same bits.
+Three ways to run a period, one state.  Every stage keeps its state explicit
+(arrays the object owns and writes in place) and does its per-period numbers
+in a compiled kernel the object's own method calls, so the loop can run:
+
+* object by object (``fast`` False): the methods the nodes call;
+* period by period through the kernels (``fast``: a
+  :class:`~bbh_core.robots.RobotPlant` without the IMU): stages 2-3 as one call
+  (:func:`sense_and_sample`), stage 6 as one (:func:`answer_volts`), the engaged
+  self-excited controller as its kernel, the log as one (:func:`log_period`);
+* whole periods in compiled batches (:meth:`HopperLoop.advance`,
+  :func:`run_periods`) while the self-excited controller is engaged and no
+  switch or settling change is due; anything a kernel cannot word (a latched
+  fault's cause, an error) returns to Python at that period.
+
+All three give the same bits and can take over from each other at any period
+(``bbh_tools/test/test_hopper_loop_paths.py``).
 """
 from __future__ import annotations
 
