@@ -104,6 +104,13 @@ class SelfExcitedController:
         self.state[SE_DEMAND_M] = offset_m
         self.params = np.array([force_gain_m_per_n, saturation_limit, offset_m,
                                 self.cmd.cutoff_rad_s, self.cmd.phi, self.cmd.gain])
+        # Load (or compile) the engaged period's kernels now, on scratch copies of the state:
+        # their first call is at engagement, mid-run, where a compile would stall the 1 kHz
+        # loop for seconds (a lock-step simulator counts missed commands after 0.5 s).
+        self_excited_command(0.0, self.params, self.state.copy())
+        self_excited_update(0.0, np.zeros(loop.n), loop.legs[0], loop.legs[1], loop._hip_index,
+                            0.0, self.params, self.state.copy(), loop.params,
+                            loop.state.copy(), np.zeros(loop.n))
 
     @property
     def force_bias_n(self) -> float | None:
