@@ -154,6 +154,10 @@ class ModalLoop:
                                 hip_demand_m, output_limit, self._decay, period_s,
                                 dither_amplitude, dither_frequency_hz], dtype=float)
         self._hip_index = -1 if hip is None else int(hip)
+        # load (or compile) the kernel now, on scratch state: a controller switched to
+        # mid-run must not stall the 1 kHz loop on its first call
+        modal_update(0.0, 0.0, np.zeros(n_actuators), legs[0], legs[1], self._hip_index, 0.0,
+                     self.params, self.state.copy(), np.zeros(n_actuators))
 
     @property
     def integral_m_s(self) -> np.ndarray:
