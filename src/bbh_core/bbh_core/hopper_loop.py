@@ -584,7 +584,8 @@ class HopperLoop:
     def advance(self, n_periods: int) -> None:
         """Run ``n_periods`` periods: :meth:`step` by step, or many in one compiled call
         (:func:`run_periods`) while the self-excited controller is engaged and no switch
-        or settling change is due.  Same results as calling :meth:`step` that often.
+        or settling change is due.  Same results as calling :meth:`step` that often,
+        except that :attr:`last_estimate` is None after an exception in a batch.
 
         :raises bbh_core.plant.PlantDivergedError, ValueError: as :meth:`step`.
         """
