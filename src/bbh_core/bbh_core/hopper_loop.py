@@ -313,6 +313,8 @@ class HopperLoop:
         self._last_estimate = None
         self._estimate_inputs = None       # (t_s, MeasuredState): last_estimate not built yet
         self.log: HopperTrace | None = None
+        self._batch = None                 # run_periods() argument groups, built on first use
+        self._empty_log = None
         self.fast = isinstance(self.plant, RobotPlant) and not use_imu
         if self.fast:
             self._setup_fast_path()
@@ -560,7 +562,7 @@ class HopperLoop:
 
     def _batch_args(self):
         """The argument groups of :func:`run_periods` (all views of the objects' state)."""
-        if getattr(self, '_batch', None) is None:
+        if self._batch is None:
             plant, hw, est = self.plant, self.hw, self.estimator
             ctrl = self.switcher.active
             crank = est.hip_crank
@@ -661,7 +663,7 @@ class HopperLoop:
             plant.raise_step_failure(code == RUN_PLANT_FELL, self._valve_volts)
 
     def _no_log(self):
-        if getattr(self, '_empty_log', None) is None:
+        if self._empty_log is None:
             na, nl = len(self.robot.actuators), self.estimator.n_legs
             z = np.zeros
             self._empty_log = (z(0), z((0, na)), z((0, na)), z((0, nl)), z((0, nl)),
