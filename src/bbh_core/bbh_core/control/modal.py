@@ -248,8 +248,9 @@ class ModalLoop:
         """Valve drives, shape (n_actuators,), for the average demand [m] and a drive
         feed-forward added to the average mode (eq 5-30).
 
-        Plain-float arithmetic (this runs once per 1 ms period); the same
-        operations in the same order as the array form of :meth:`initialise`.
+        One call of the compiled :func:`modal_update` on :attr:`state` (this runs
+        once per 1 ms period); the same operations in the same order as the array
+        form of :meth:`initialise`.
         """
         y = piston_position_m
         if type(y) is not np.ndarray or y.dtype != np.float64:
