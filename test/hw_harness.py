@@ -36,6 +36,15 @@ def start_graph(tmp_path, domain_id, overlay_yaml, roles=('recorder', 'hw', 'con
         waits += [f'/bbh/hw/state={n}', f'/bbh/control/valve_command={n}']
     sim = {'wait_for_subscribers': '[' + ','.join(f'"{w}"' for w in waits) + ']',
            'startup_settle_s': 1.0}
+    hw_params = dict(hw_params or {})
+    if 'sim' in roles and 'controller' not in roles:
+        # The test process answers as the controller, from a Python thread that shares
+        # the GIL with pytest: on a loaded 2-core CI host it can miss bbh_hw's 0.25 s
+        # wall-clock answer window, and three late periods latch the watchdog (a fault
+        # the test did not ask for).  Lock-step does not need the window to be short;
+        # the watchdog itself is tested with a real controller (test_hw_watchdog*.py).
+        sim.setdefault('command_timeout_s', 20.0)
+        hw_params.setdefault('answer_timeout_s', 10.0)
     sim.update(sim_params or {})
     text = overlay_yaml
     if 'bbh_sim:' in text:
@@ -143,7 +152,10 @@ class Probe:
             if msg is not None and predicate(msg):
                 return msg
             if time.monotonic() > deadline:
-                raise AssertionError(f'no matching hw state within {timeout_s} s')
+                latest = 'none' if msg is None else \
+                    f'period {msg.period_index}, fault {msg.fault!r}'
+                raise AssertionError(f'no matching hw state within {timeout_s} s '
+                                     f'(latest: {latest})')
             time.sleep(0.002)
 
     def call_trigger(self, service: str, timeout_s: float = 30.0):

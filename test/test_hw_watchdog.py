@@ -4,6 +4,12 @@ Acceptance of the hardware I/O issue, checked from the rosbag2 recording:
 the valves are at null from period j+N+1 on (j = last command, N = 3),
 the fault is latched and visible on /diagnostics, and the simulator keeps
 running to the end of the scenario with every period recorded.
+
+The kill is placed in sim time, not wall time: the simulator stops at its
+``pause_at_s`` breakpoint, the controller is killed while the graph stands
+still, and the run resumes.  (Watching the command topic from the test
+process and killing "after period 700" raced a loaded host: the observer
+lagged the graph by hundreds of periods.)
 """
 import signal
 import time
@@ -16,21 +22,28 @@ DOMAIN = 110
 DURATION_S = 4.0
 WATCHDOG_PERIODS = 3
 TAIL = 10
+PAUSE_PERIOD = 750             # after the first demand step, the controller drives the valve hard
+# the nodes' wall-clock answer windows, widened so that a loaded host cannot make a live
+# controller look dead before the kill (the watchdog counts periods, not seconds)
+HW_ANSWER_TIMEOUT_S = 1.0
 
 
 def test_kill_controller_nulls_valves_latches_and_sim_keeps_running(tmp_path):
     from bbh_tools.bag import read_recording
+    from std_srvs.srv import SetBool
     overlay = f'bbh_sim:\n  ros__parameters:\n    duration_s: {DURATION_S}\n'
     graph, bag = start_graph(tmp_path, DOMAIN, overlay,
-                             extra_waits=['/bbh/control/valve_command=3', '/diagnostics=1'])
+                             sim_params={'pause_at_s': PAUSE_PERIOD / 1000,
+                                         'command_timeout_s': 4 * HW_ANSWER_TIMEOUT_S},
+                             hw_params={'answer_timeout_s': HW_ANSWER_TIMEOUT_S},
+                             extra_waits=['/bbh/control/valve_command=2', '/diagnostics=1'])
     probe = Probe(DOMAIN)
-    probe.watch_valve_commands()
     try:
         with graph:
-            wait_for_log(graph, 'sim', 'graph connected')
-            # kill while the controller drives the valve hard, after the first demand step
-            probe.wait_for_command(lambda m: m.period_index > 700 and abs(m.drive[0]) > 0.05)
+            wait_for_log(graph, 'sim', f'paused at period {PAUSE_PERIOD}', timeout_s=300)
             graph.kill('controller', signal.SIGKILL)
+            graph.procs['controller'].wait(timeout=30)
+            assert probe.call(SetBool, '/bbh_sim/pause', SetBool.Request(data=False)).success
             assert graph.wait('sim', 300) == 0, graph.log('sim')[-2000:]
             assert graph.procs['hw'].poll() is None        # the hw node survives too
             time.sleep(2.0)                                # let the recorder drain
@@ -51,7 +64,9 @@ def test_kill_controller_nulls_valves_latches_and_sim_keeps_running(tmp_path):
     j = int(faulted[0]['fault_period']) - WATCHDOG_PERIODS - 1
     j_bag = max(m.period_index for _, m in data['/bbh/control/valve_command'])
     assert j - 20 <= j_bag <= j
-    assert 200 < j < n - 100, f'controller died at period {j}'
+    # killed at the breakpoint: its last command was for the period before it (or a few
+    # earlier, if a loaded host made hw answer those with the held command)
+    assert PAUSE_PERIOD - 50 <= j <= PAUSE_PERIOD - 1, f'last command at period {j}'
     volts = {}
     for _, m in data['/bbh/daq/command']:
         volts[m.period_index] = np.asarray(m.analog_out_v)

@@ -6,13 +6,19 @@ the robot has hopped, the controller process is killed.  The bag must show:
 the valves at null within 3 control periods of the last command, the
 watchdog fault latched in /diagnostics, the simulator running to the end,
 and every period recorded.
+
+The kill is placed in sim time: the simulator stops at its ``pause_at_s``
+breakpoint (KILL_PERIOD), the controller is killed while the graph stands
+still, and the run resumes.  (Killing once the test process had *seen* a
+command of period 4600 raced a loaded host: the observer lagged so far that
+the run had ended before the kill.)
 """
 import signal
 
 import numpy as np
 
 from conftest import INSTALL, REPO
-from hw_harness import Probe, diag_values
+from hw_harness import Probe, diag_values, wait_for_log
 
 DOMAIN = 162
 DURATION_S = 5.0
@@ -25,6 +31,9 @@ SATURATION = 0.02              # §5.2.3: hops every cycle on the full model (RE
 KILL_PERIOD = 4600             # 2.6 s after engagement at 2.0 s: well into hopping, and < 0.4 s
                                # before the end, so the run ends before the nulled robot folds
 WATCHDOG_PERIODS = 3           # config/bbh2.yaml bbh_hw watchdog default (issue 5)
+# hw's wall-clock answer window, widened so that a loaded host cannot make the live
+# controller look dead before the kill (the watchdog counts periods, not seconds)
+HW_ANSWER_TIMEOUT_S = 1.0
 TAIL = 20                      # periods the recorder may still have in flight at the end
 
 
@@ -33,19 +42,25 @@ def test_kill_controller_while_bbh2_hops(tmp_path):
     from bbh_tools.bag import read_recording
     from bbh_tools.graph import run_graph
     sc = scenarios.load(REPO, 'bbh2_self_excited')
-    sc.overlay['bbh_sim']['ros__parameters']['duration_s'] = DURATION_S
+    from std_srvs.srv import SetBool
+    sim = sc.overlay['bbh_sim']['ros__parameters']
+    sim.update(duration_s=DURATION_S, pause_at_s=KILL_PERIOD / 1000,
+               command_timeout_s=4 * HW_ANSWER_TIMEOUT_S)
+    sc.overlay.setdefault('bbh_hw', {}).setdefault('ros__parameters', {})[
+        'answer_timeout_s'] = HW_ANSWER_TIMEOUT_S
     nodes, topics, wait_for = scenarios.GRAPHS[sc.graph]
     topics = tuple(topics) + (('/bbh/daq/sample', 'bbh_msgs/msg/DaqSample'),
                               ('/bbh/daq/command', 'bbh_msgs/msg/DaqCommand'))
     probe = Probe(DOMAIN)
-    probe.watch_valve_commands()
     killed = {}
 
     def kill_when_hopping(graph, stage):
         if stage == 'started':
-            seen = probe.wait_for_command(lambda m: m.period_index >= KILL_PERIOD, timeout_s=900)
+            wait_for_log(graph, 'sim', f'paused at period {KILL_PERIOD}', timeout_s=900)
             graph.kill('controller', signal.SIGKILL)
-            killed['seen'] = seen.period_index
+            graph.procs['controller'].wait(timeout=30)
+            killed['seen'] = KILL_PERIOD - 1       # its last state was the breakpoint's previous
+            assert probe.call(SetBool, '/bbh_sim/pause', SetBool.Request(data=False)).success
     try:
         bag = run_graph(INSTALL, sc.params, tmp_path, DOMAIN, nodes, topics, wait_for,
                         overlay=sc.overlay_text(SATURATION), probe=kill_when_hopping)
@@ -67,7 +82,9 @@ def test_kill_controller_while_bbh2_hops(tmp_path):
     faulted = [d for d in diags if d['fault']]
     assert faulted and 'watchdog' in faulted[0]['fault']
     j = int(faulted[0]['fault_period']) - WATCHDOG_PERIODS - 1
-    assert killed['seen'] <= j < killed['seen'] + 200
+    # its last command: for the period before the breakpoint (or a few earlier, if a
+    # loaded host made hw answer those with the held command)
+    assert killed['seen'] - 50 <= j <= killed['seen']
     volts = {m.period_index: np.asarray(m.analog_out_v) for _, m in data['/bbh/daq/command']}
     assert np.any(volts[j] != 0.0)
     for k in range(j + 1, j + WATCHDOG_PERIODS + 1):

@@ -3,7 +3,7 @@
 The recorder runs behind the lock-step chain by however much CPU it gets
 (SCHED_BATCH, 5 ms batches), and what DDS still holds for it when it is
 killed is lost with it, whatever the writer does.  So the run pauses at
-1.5 s of sim time and gives the recorder ``DRAIN_S`` to catch up, then
+1.5 s of sim time (the simulator's ``pause_at_s`` breakpoint) and gives the recorder ``DRAIN_S`` to catch up, then
 streams again: the kill comes ``STREAMING_PERIODS`` after the resume, in
 the middle of writing an open segment, with a backlog bounded by those
 periods rather than by how loaded the machine is.  The simulator then
@@ -40,13 +40,12 @@ def test_kill_recorder_mid_run_recovers_95_percent(tmp_path):
             graph.start('controller')
             graph.start('sim', {'wait_for_subscribers':
                                 '["/bbh/daq/sample=2","/bbh/hw/state=2",'
-                                '"/bbh/control/valve_command=2"]'})
-            wait_for_log(graph, 'sim', 'graph connected')
+                                '"/bbh/control/valve_command=2"]',
+                                'pause_at_s': PAUSE_PERIOD / 1000})
             # kill the recorder well into the run, judged on sim time (the period index)
-            probe.wait_for_command(lambda m: m.period_index >= PAUSE_PERIOD, timeout_s=600)
-            assert probe.call(SetBool, '/bbh_sim/pause', SetBool.Request(data=True)).success
+            wait_for_log(graph, 'sim', f'paused at period {PAUSE_PERIOD}', timeout_s=600)
             time.sleep(DRAIN_S)
-            paused_at = probe.latest_command.period_index
+            paused_at = PAUSE_PERIOD - 1            # the last period published before it
             assert probe.call(SetBool, '/bbh_sim/pause', SetBool.Request(data=False)).success
             seen = probe.wait_for_command(
                 lambda m: m.period_index >= paused_at + STREAMING_PERIODS, timeout_s=600)

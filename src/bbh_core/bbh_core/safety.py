@@ -40,7 +40,7 @@ def sensor_fault_index(pot_v, pressure_v, pot_max_v, pressure_low_v, pressure_hi
 
 
 # SafetySupervisor.state: latched fault flag, period of the last command (-1: none yet)
-(SS_FAULTED, SS_LAST_COMMAND) = range(2)
+(SS_FAULTED, SS_LAST_COMMAND, SS_RESET_PERIOD) = range(3)
 # safe_drive() results other than a count of soft-limit refusals
 NULL_FAULT, NULL_NO_COMMAND, NULL_WATCHDOG = -1, -2, -3
 
@@ -131,7 +131,7 @@ class SafetyCounters:
     sensor_faults: int = 0
     watchdog_trips: int = 0
     writer_faults: int = 0
-    refused_while_latched: int = 0
+    stale_commands: int = 0          # commands for a period before the last reset (ignored)
     late_commands: int = 0
     malformed_commands: int = 0      # valve commands that could not be decoded (never applied)
     per_sensor: dict = field(default_factory=dict)
@@ -150,7 +150,11 @@ class SafetySupervisor:
       to 0 for that actuator (counted);
     * :meth:`check_sensors` latches a sensor fault for a pot or pressure
       voltage outside its physical range (broken wire, over-range);
-    * :meth:`estop` and :meth:`latch` latch a named cause.
+    * :meth:`estop` and :meth:`latch` latch a named cause;
+    * :meth:`reset` clears it; a command for a period before the reset is
+      stale (a controller still working through the periods it answered while
+      latched) and is ignored, so it can neither drive the valves nor age the
+      watchdog.
     """
 
     def __init__(self, names: list[str], limits: SafetyLimits):
@@ -158,9 +162,9 @@ class SafetySupervisor:
         self.n = len(self.names)
         self.limits = limits
         self.counters = SafetyCounters()
-        #: explicit state of the 1 kHz path (SS_*): latched flag, last command period; it and
-        #: the stored drive are only ever written in place
-        self.state = np.array([0, -1], dtype=np.int64)
+        #: explicit state of the 1 kHz path (SS_*): latched flag, last command period, period
+        #: of the last reset (-1: none); it and the stored drive are only ever written in place
+        self.state = np.array([0, -1, -1], dtype=np.int64)
         self._fault: str | None = None
         self.fault_period: int | None = None
         self._drive = np.zeros(self.n)
@@ -188,12 +192,22 @@ class SafetySupervisor:
         self.state[SS_LAST_COMMAND] = -1 if period_index is None else int(period_index)
 
     # ------------------------------------------------------------------ inputs
+    def is_stale(self, period_index: int) -> bool:
+        """True for a command of a period before the last :meth:`reset`."""
+        return period_index < self.state[SS_RESET_PERIOD]
+
     def record_command(self, period_index: int, drive) -> str | None:
         """Take one valve command; returns the reason it was refused, or None.
 
         A refused (non-finite or wrong-length) command still proves the
         controller alive, so it refreshes the watchdog, but its drive is null.
+        A stale command (for a period before the last :meth:`reset`) is ignored
+        and counted: it changes neither the drive nor the watchdog.
         """
+        if self.is_stale(period_index):
+            self.counters.stale_commands += 1
+            return (f'command for period {period_index} precedes the reset at period '
+                    f'{int(self.state[SS_RESET_PERIOD])}; ignored')
         d = np.asarray(drive, dtype=float)
         self.state[SS_LAST_COMMAND] = int(period_index)
         if d.shape != (self.n,):
@@ -251,15 +265,18 @@ class SafetySupervisor:
         """Emergency stop: valves to null, latched."""
         self.latch(period_index, 'e-stop requested')
 
-    def reset(self) -> str | None:
-        """Clear the latched fault; returns the cleared cause.
+    def reset(self, period_index: int) -> str | None:
+        """Clear the latched fault at period ``period_index``; returns the cleared cause.
 
-        The watchdog restarts: commands older than the reset do not count.
+        The watchdog restarts: the valves stay at null until a command for
+        ``period_index`` or later arrives, and commands for earlier periods that
+        arrive after the reset are ignored (:meth:`record_command`).
         """
         cause = self.fault
         self.fault = None
         self.fault_period = None
         self.last_command_period = None
+        self.state[SS_RESET_PERIOD] = int(period_index)
         self._drive[:] = 0.0
         return cause
 

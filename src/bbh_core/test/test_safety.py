@@ -24,10 +24,29 @@ def test_watchdog_holds_n_periods_then_nulls_and_latches():
     s.record_command(15, [0.4])                                # latched: fresh commands ignored
     assert s.drive_for_period(15, MID)[0] == 0.0
     assert s.counters.watchdog_trips == 1
-    assert 'watchdog' in s.reset()
+    assert 'watchdog' in s.reset(16)
     assert s.drive_for_period(16, MID)[0] == 0.0               # reset restarts the watchdog
     s.record_command(16, [0.4])
     assert s.drive_for_period(16, MID)[0] == 0.4
+
+
+def test_commands_from_before_a_reset_are_stale_and_do_not_trip_the_watchdog():
+    """A controller that fell behind while latched (the DAQ answered at once) still
+    sends its commands for those periods after the reset: they are ignored, so they
+    neither drive the valves nor make the watchdog trip on their age."""
+    s = SafetySupervisor(['leg'], LIMITS)
+    s.record_command(1000, [0.3])
+    s.estop(1000)
+    assert s.reset(2669) == 'e-stop requested'
+    reason = s.record_command(1375, [0.3])                     # stale: 1294 periods before
+    assert 'period 1375' in reason and 'reset at period 2669' in reason
+    assert s.counters.stale_commands == 1 and s.last_command_period is None
+    assert s.drive_for_period(2670, MID)[0] == 0.0 and s.fault is None
+    assert s.record_command(2670, [-0.3]) is None              # the first fresh command
+    assert s.drive_for_period(2670, MID)[0] == -0.3
+    for k in (2671, 2672, 2673):
+        assert s.drive_for_period(k, MID)[0] == -0.3
+    assert s.drive_for_period(2674, MID)[0] == 0.0 and 'since period 2670' in s.fault
 
 
 def test_nan_and_inf_commands_refused_counted_and_null_for_that_period():

@@ -131,6 +131,7 @@ class HwNode(LifecycleNode):
         self.periods_per_diag = max(1, int(round(self.values['diagnostics_period_s']
                                                  / self.robot.control_period_s)))
         self.refused_log_budget = 20
+        self.stale_logged = False
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         qos = ns.lockstep_qos()
         # Created here (Jazzy convention); they only act while configured/active.
@@ -343,6 +344,15 @@ class HwNode(LifecycleNode):
         if self.writer_fault_names:
             self.io.safety.counters.writer_faults += 1
             return
+        if self.io.safety.is_stale(j):
+            # a controller catching up on the periods it answered while latched: counted,
+            # ignored, logged once per reset
+            reason = self.io.on_command(j, msg.drive)
+            if not self.stale_logged:
+                self.stale_logged = True
+                self.get_logger().warning(f'{reason} (and any later ones before the reset; '
+                                          f'counted in diagnostics as stale_commands)')
+            return
         if msg.names != self.names:
             self.io.on_command(j, [float('nan')] * len(self.names))
             reason = f'names {msg.names} do not match the actuators {self.names}'
@@ -476,8 +486,9 @@ class HwNode(LifecycleNode):
             response.message = (f'cannot reset: {len(self.writer_fault_names)} publishers on '
                                 f'{ns.TOPIC_VALVE_COMMAND}: {", ".join(self.writer_fault_names)}')
             return response
-        cleared = self.io.safety.reset()
         k = max(self.last_sample_k, 0)
+        cleared = self.io.safety.reset(k)
+        self.stale_logged = False
         self.get_logger().warning(f'period {k}: fault reset (was: {cleared})')
         self._report_fault_change(k)
         response.success, response.message = True, f'reset at period {k}; cleared: {cleared}'
@@ -543,6 +554,7 @@ class HwNode(LifecycleNode):
             'watchdog_trips': c.watchdog_trips,
             'writer_faults': c.writer_faults,
             'late_commands': c.late_commands,
+            'stale_commands': c.stale_commands,
             'malformed_commands': c.malformed_commands,
             'malformed_samples': self.malformed_samples,
             'command_publishers': ', '.join(self.writer_fault_names),

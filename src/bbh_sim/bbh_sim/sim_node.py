@@ -39,6 +39,8 @@ Services:
 - ``~/pause`` (std_srvs/SetBool): ``true`` stops at the next period boundary
   (no /clock, no samples; the node keeps serving), ``false`` resumes.  A
   paused lock-step run continues exactly as it would have without the pause.
+  ``pause_at_s`` pauses the same way by itself when sim time reaches it (a
+  breakpoint, logged as ``paused at period k``).
 
 Both responses name the number of periods integrated so far.
 """
@@ -75,6 +77,9 @@ NODE_SPECS = [
               default=True),
     ParamSpec('duration_s', 'float', 'sim time to run before exiting [s]', minimum=0.0,
               exclusive_minimum=True),
+    ParamSpec('pause_at_s', 'float', 'breakpoint: sim time at which the run pauses by itself, '
+              'before that period is published, until ~/pause false (again after each '
+              'reset) [s]; 0 = never', default=0.0, minimum=0.0),
     ParamSpec('command_timeout_s', 'float', 'wall-clock wait for a command before a miss [s]',
               default=0.5, minimum=0.0, exclusive_minimum=True),
     ParamSpec('startup_timeout_s', 'float', 'wall-clock wait for the graph to connect [s]',
@@ -160,6 +165,13 @@ class SimNode(Node):
         self.calibration = Calibration(self.robot)
         self.dt_ns = int(round(dt * 1e9))
         self.n_periods = int(round(self.duration_s / dt))
+        #: breakpoint period (0 = none) and whether it was hit since the start or last reset
+        self.pause_at_k = int(round(values['pause_at_s'] / dt))
+        if values['pause_at_s'] > 0.0 and not 1 <= self.pause_at_k < self.n_periods:
+            raise ParamsError('pause_at_s', f'{values["pause_at_s"]!r} s is not a period '
+                              f'inside the run (1 to {self.n_periods - 1} periods of {dt} s, '
+                              f'duration_s {self.duration_s!r})')
+        self.pause_hit = False
         self.held_valve_volts = np.zeros(len(self.robot.actuators))
         self.pending: dict[int, wire.DaqCommandData] = {}
         self.malformed_commands = 0
@@ -434,6 +446,7 @@ class SimNode(Node):
         self.pending.clear()
         self.resets += 1
         self.k = 0
+        self.pause_hit = False
         self.get_logger().info(f'reset {self.resets}: plant at its initial state, sim time 0')
 
     def step(self, k: int, cmd: wire.DaqCommandData | None) -> wire.DaqCommandData | None:
@@ -493,6 +506,10 @@ class SimNode(Node):
                 if self._cmd is None:
                     return False
             self._wall_start = time.monotonic()
+        if self.pause_at_k and self.k == self.pause_at_k and not self.pause_hit:
+            self.pause_hit = self.paused = True
+            self.get_logger().info(f'paused at period {self.k} (pause_at_s, periods integrated: '
+                                   f'{self.plant.period_index}); ~/pause false resumes')
         if self.paused:
             self.executor_.spin_once(timeout_sec=PAUSED_SPIN_S)
             return True

@@ -21,6 +21,7 @@ from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import MarkerArray
 
 from bbh_msgs.msg import BodyTruth, DaqCommand, DaqSample
+from bbh_core.params import ParamsError
 from bbh_sim.sim_node import SimNode, fill_body_truth
 from bbh_tools import node_support as ns
 
@@ -68,12 +69,16 @@ class Responder(Node):
 
 
 @pytest.fixture
-def graph():
-    """A started SimNode (handshake done) and the responder, sharing the sim's executor."""
+def graph(request):
+    """A started SimNode (handshake done) and the responder, sharing the sim's executor.
+
+    Indirect parameter: extra ``-p key:=value`` overrides (list of str).
+    """
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = ns.REQUIRED_DISCOVERY_RANGE
+    extra = [a for kv in getattr(request, 'param', []) for a in ('-p', kv)]
     rclpy.init(args=['--ros-args', '--params-file', str(BBH1),
                      '-p', 'startup_settle_s:=0.2',
-                     '-p', f'marker_rate_hz:={MARKER_RATE_HZ}'], domain_id=DOMAIN)
+                     '-p', f'marker_rate_hz:={MARKER_RATE_HZ}', *extra], domain_id=DOMAIN)
     sim = responder = None
     try:
         sim = SimNode()
@@ -159,6 +164,38 @@ def test_pause_holds_time_keeps_serving_and_does_not_change_the_run(graph):
     assert _call(sim, responder.reset_client, Trigger.Request()).success
     reference = _run(sim, 120)
     np.testing.assert_allclose(first + second, reference, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize('graph', [['pause_at_s:=0.03']], indirect=True)
+def test_pause_at_is_a_breakpoint_before_that_period_again_after_a_reset(graph):
+    sim, responder = graph
+    for _ in range(40):                            # runs 0..29, then stands at 30
+        assert sim.advance()
+    assert sim.paused and sim.k == 30 and sim.plant.period_index == 30
+    _drain(sim)
+    assert max(responder.samples) == 29            # sample 30 is not out yet
+    assert _call(sim, responder.pause_client, SetBool.Request(data=False)).message == \
+        'running; periods integrated: 30'
+    first = _run(sim, 90)
+    assert not sim.paused and sim.k == 120         # hit once per run
+    assert _call(sim, responder.reset_client, Trigger.Request()).success
+    for _ in range(40):
+        assert sim.advance()
+    assert sim.paused and sim.k == 30              # re-armed by the reset
+    assert _call(sim, responder.pause_client, SetBool.Request(data=False)).success
+    second = _run(sim, 90)
+    np.testing.assert_allclose(second, first, rtol=0, atol=1e-12)   # the breakpoint changes nothing
+
+
+def test_pause_at_outside_the_run_is_refused_naming_it():
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = ns.REQUIRED_DISCOVERY_RANGE
+    rclpy.init(args=['--ros-args', '--params-file', str(BBH1), '-p', 'pause_at_s:=12.5'],
+               domain_id=DOMAIN)
+    try:
+        with pytest.raises(ParamsError, match=r'pause_at_s.*12\.5 s is not a period inside the run'):
+            SimNode()
+    finally:
+        rclpy.try_shutdown()
 
 
 def test_markers_follow_the_links_of_the_plant(graph):
