@@ -509,8 +509,14 @@ def _outputs(ystate, n, parent, jtype, origin, angle0, axis, dof, q_lock, column
         elif p1[1] < 0.0:
             energy[3] += 0.5 * ground[G_KY] * p1[1] * p1[1]
             if flags[k] > 0.5:
-                dxp = p1[0] - anchors[k, 0]
-                energy[3] += 0.5 * ground[G_KZ] * dxp * dxp
+                # elastic-plastic toe (eq 4-10 with the Coulomb limit): the stored energy is
+                # that of the elastic force, which slip caps at mu F_n (0 on a frictionless rig)
+                fe = ground[G_KZ] * abs(p1[0] - anchors[k, 0])
+                fn = -ground[G_KY] * p1[1] - ground[G_BY] * v1[1]
+                lim = ground[G_MU] * max(fn, 0.0)
+                if fe > lim:
+                    fe = lim
+                energy[3] += 0.5 * fe * fe / ground[G_KZ]
 
 
 # ----------------------------------------------------------------------------- assembly

@@ -25,9 +25,10 @@ def _robot(values, **changes):
 def test_energy_is_conserved_without_dissipation(bbh2_values):
     """Dropped onto the ground, valves closed, every damper and friction off: drift < 0.5%.
 
-    Measured at 125 us steps: 2.4 mJ worst drift against 2.2 J of peak kinetic energy over 5 s
-    (0.11%); at the configured 250 us, 20 mJ (0.9%), falling about 8x per halving.  The
-    stiff toe-on-ground contact sets it: k_y = 2.5e4 N/m instead of 1e5 gives 0.12% at 250 us.
+    Measured at 125 us steps: 0.7 mJ worst drift against 2.17 J of peak kinetic energy over
+    5 s (0.031%); at 167 us 0.45%, at the configured 250 us 20 mJ (0.92%), a steady loss:
+    RK4's numerical damping of the undamped 281 Hz toe-on-ground chatter (1800 rad/s, about
+    (w h)^6 per step), which the ground damping of the shipped file removes physically.
     """
     values = dict(bbh2_values)
     for s in ('left_spring', 'right_spring'):
@@ -54,6 +55,33 @@ def test_energy_is_conserved_without_dissipation(bbh2_values):
     assert max(spring) > 0.5 and max(ground) > 0.01 and max(np.abs(oil)) > 1e-3
     drift = np.abs(np.array(totals) - e0['total']).max()
     assert drift < 0.005 * exchanged
+
+
+def test_ground_energy_is_that_of_the_forces_it_applies(bbh2_values):
+    """The reported ground energy is the potential of the contact forces actually applied.
+
+    On the frictionless vertical rig the toes slide, so the tangential spring of eq 4-10
+    carries no force and stores nothing: the ground term is the normal springs' alone,
+    sum of k_y y^2 / 2 over the feet below ground.  (It used to add k_z (x - anchor)^2 / 2
+    of a spring whose force the Coulomb limit held at 0: excursions of +-10 mJ around every
+    lift-off of the undamped drop.)
+    """
+    values = dict(bbh2_values)
+    values['ground.normal_damping_n_s_per_m'] = 0.0
+    robot = RobotParams.from_values(values)
+    assert robot.mechanism.ground.friction_coefficient == 0.0
+    plant = make_plant(robot)
+    k_y = robot.mechanism.ground.normal_stiffness_n_per_m
+    checked = 0
+    for _ in range(600):
+        plant.step_period(np.zeros(3))
+        snap = plant.snapshot()
+        y = snap.foot_position_m[:, 1]
+        expected = 0.5 * k_y * float(np.sum(np.minimum(y, 0.0) ** 2))
+        assert snap.energy_j['ground'] == pytest.approx(expected, rel=1e-12, abs=1e-15)
+        np.testing.assert_allclose(snap.contact_force_n[:, 0], 0.0, atol=0.0)
+        checked += expected > 1e-3
+    assert checked > 100                           # the toes were loaded for most of it
 
 
 def _hand_calculation(bbh2, eps_m, hip_angle_rad):
