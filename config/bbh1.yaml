@@ -11,6 +11,7 @@
     timing:
       control_period_s: 0.001                     # Table 3.10: 1 kHz sampling
       integration_substeps: 100                   # estimate: RK4 at 10 us; the stick regime (f_v + b)/M = 2.1e5 1/s needs h < 2.78 M/f_v = 13 us for RK4 stability; 200 sub-steps give the same stall pressures (test_plant)
+      integration_scheme: rk4                     # estimate: classical RK4 (the bench_leg plant has no other); see config/bbh2.yaml
     hydraulics:
       supply_pressure_pa: 160.0e+5                # Table 3.11
       return_pressure_pa: 0.0                     # estimate: tank at atmospheric (gauge 0)

@@ -13,6 +13,7 @@
     timing:
       control_period_s: 0.001                     # Table 3.10: 1 kHz sampling
       integration_substeps: 10                    # estimate: RK4 at 100 us (the accumulator makes BBH1 softer than BBH2)
+      integration_scheme: rk4                     # estimate: classical RK4; the BBH1 figures are measured with it
     hydraulics:
       supply_pressure_pa: 160.0e+5                # Table 3.11
       return_pressure_pa: 0.0                     # estimate: tank at atmospheric (gauge 0)

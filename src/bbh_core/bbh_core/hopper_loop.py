@@ -165,13 +165,13 @@ def run_periods(n_max, k0, dt_s, sense, hip_index, hipc, est, legs, se_prm, se_s
     The groups are tuples: ``sense`` as :func:`sense_and_sample`'s arguments, ``est`` the
     estimator's (cfg, leg_index, kin, areas, filt, det_prm, det_state, det_buf, out,
     stance, events, no_legs), ``answer`` :func:`answer_volts`'s last nine, ``plant``
-    (ystate, backlash, n_substeps, the 16 model arrays, anchors, flags, work, saved,
+    (ystate, backlash, n_substeps, rk tableau, the 16 model arrays, anchors, flags, work, saved,
     act_out, spring_out, foot_out, energy, base_y_free, base_y_index), ``logs`` the
     HopperTrace arrays and the base pose lookups.
     """
     (cfg, leg_index, kin, areas, filt, det_prm, det_state, det_buf, out, stance, events,
      no_legs) = est
-    (ystate, backlash, n_substeps, n, parent, jtype, origin, angle0, axis, dof, q_lock,
+    (ystate, backlash, n_substeps, rk, n, parent, jtype, origin, angle0, axis, dof, q_lock,
      columns, mass, com, inertia, act, springs, feet, ground, anchors, flags, work, saved,
      act_out, spring_out, foot_out, energy, base_y_free, base_y_index) = plant
     (time_log, drive_log, position_log, spring_log, est_spring_log, contact_log, stance_log,
@@ -232,7 +232,7 @@ def run_periods(n_max, k0, dt_s, sense, hip_index, hipc, est, legs, se_prm, se_s
                        q_lock, pinned, drive, out[2 * na:2 * na + nl], stance,
                        int(out[2 * na + 4 * nl + O_HOPS]), time_log, drive_log, position_log,
                        spring_log, est_spring_log, contact_log, stance_log, pose_log, hops_log)
-        ok = integrate_period(ystate, backlash, valve_volts, n_substeps, dt_s, n, parent,
+        ok = integrate_period(ystate, backlash, valve_volts, n_substeps, rk, dt_s, n, parent,
                               jtype, origin, angle0, axis, dof, q_lock, columns, mass, com,
                               inertia, act, springs, feet, ground, anchors, flags, work, saved,
                               act_out, spring_out, foot_out, energy)
@@ -574,7 +574,8 @@ class HopperLoop:
             est_args = (est._cfg, est.leg_index, est._kin, est._areas, est._filt, est._det_prm,
                         est._det_state, est._det_buf, est._out, est._stance, est._events,
                         est._no_legs)
-            plant_args = (plant.y, plant.backlash_a, plant.n_substeps, *plant._kernel_args,
+            plant_args = (plant.y, plant.backlash_a, plant.n_substeps, plant.rk_tableau,
+                          *plant._kernel_args,
                           plant.anchors, plant.contact_flags, plant._work, plant._saved,
                           plant._act_out, plant._spring_out, plant._foot_out, plant._energy,
                           bool(plant._base_free[1]), int(plant._base_idx[1]))

@@ -203,7 +203,11 @@ def robot_specs(values: Mapping[str, Any]) -> list[ParamSpec]:
         ParamSpec('robot.rig', 'str', 'mechanical rig / constraint model', choices=RIG_KINDS),
         _f('timing.control_period_s', 'control (DAQ) period [s]; thesis 1 kHz (Table 3.10)', 0.0),
         ParamSpec('timing.integration_substeps', 'int',
-                  'fixed RK4 steps of the plant inside one control period', minimum=1),
+                  'fixed integration steps of the plant inside one control period', minimum=1),
+        ParamSpec('timing.integration_scheme', 'str',
+                  'explicit Runge-Kutta scheme of the full-robot plant (bbh_core.rk_schemes); '
+                  'the one-leg bench plant is RK4 only', default='rk4',
+                  choices=('rk4', 'low_dissipation_rk4')),
         _f('hydraulics.supply_pressure_pa', 'supply pressure P_s [Pa] (Table 3.11)', 0.0),
         _f('hydraulics.return_pressure_pa', 'tank/return pressure [Pa]', 0.0, exclusive=False),
         _f('hydraulics.bulk_modulus_pa', 'effective oil bulk modulus B incl. hose [Pa]', 0.0),
@@ -564,6 +568,7 @@ class RobotParams:
     name: str
     control_period_s: float
     integration_substeps: int
+    integration_scheme: str
     supply_pressure_pa: float
     return_pressure_pa: float
     actuators: tuple[ActuatorParams, ...]
@@ -680,6 +685,7 @@ class RobotParams:
         return cls(
             name=v['robot.name'], control_period_s=v['timing.control_period_s'],
             integration_substeps=v['timing.integration_substeps'],
+            integration_scheme=v['timing.integration_scheme'],
             supply_pressure_pa=v['hydraulics.supply_pressure_pa'],
             return_pressure_pa=v['hydraulics.return_pressure_pa'],
             actuators=tuple(actuators),

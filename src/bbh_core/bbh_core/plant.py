@@ -192,6 +192,9 @@ class BenchLegPlant:
     """
 
     def __init__(self, robot: RobotParams):
+        if robot.integration_scheme != 'rk4':
+            raise ValueError(f'timing.integration_scheme {robot.integration_scheme!r}: the '
+                             'bench_leg plant integrates with rk4 only')
         self.robot = robot
         self.params = parameter_matrix(robot)
         self.dt_s = robot.control_period_s

@@ -35,7 +35,8 @@ Hydraulics per actuator (``has_accumulator`` chooses the circuit):
 State vector (1-D): [q (n), q̇ (n), then per actuator: spool X, Ẋ, pressure],
 plus discrete state held between sub-steps: backlash output per actuator and
 per foot the tangential anchor and a contact flag.  One control period is
-integrated with fixed-step classical RK4 (``timing.integration_substeps``).
+integrated with ``timing.integration_substeps`` fixed steps of the explicit
+Runge-Kutta scheme ``timing.integration_scheme`` (:mod:`bbh_core.rk_schemes`).
 """
 from __future__ import annotations
 
@@ -49,6 +50,7 @@ from ._jit import njit, njit_inline
 from .mechanics import (PRISMATIC, REVOLUTE, Tree, cholesky_solve, mass_matrix_and_bias,
                         point_kinematics, tree_kinematics)
 from .params import RobotParams
+from .rk_schemes import MAX_STAGES, tableau
 
 # actuator parameter row
 (A_AP, A_AA, A_PS, A_PT, A_KV, A_DPREG, A_WV, A_ZV, A_KH, A_VT, A_B, A_HASACC, A_PM, A_VM, A_V0,
@@ -183,7 +185,7 @@ def work_size(n_bodies: int, n: int, n_state: int, n_actuators: int) -> int:
     kinematics = nb * 3 + nb * 2 + nb + nb * 2 + nb * 2 + nb * 2 * n + nb * n
     dynamics = n * n + n + n + n * n
     points = 8 * 2 + 2 * 2 * n + N_ACT_OUT
-    return kinematics + dynamics + points + 4 * n_state + n_state + n_actuators
+    return kinematics + dynamics + points + MAX_STAGES * n_state + n_state + n_actuators
 
 
 @njit_inline
@@ -237,12 +239,12 @@ def _scratch(work, nb, n) -> tuple:
 
 @njit_inline
 def _rk_scratch(work, nb, n, ny, na) -> tuple:
-    """RK4 stage derivatives kk (4, ny), stage state tmp (ny,) and spool drive (na,):
+    """Stage derivatives kk (MAX_STAGES, ny), stage state tmp (ny,) and spool drive (na,):
     the views of ``work`` after those of :func:`_scratch`."""
     o = (nb * 3 + nb * 2 + nb + nb * 2 + nb * 2 + nb * 2 * n + nb * n + n * n + n + n + n * n
          + 16 + 2 * 2 * n + N_ACT_OUT)
-    kk = work[o:o + 4 * ny].reshape((4, ny))
-    o += 4 * ny
+    kk = work[o:o + MAX_STAGES * ny].reshape((MAX_STAGES, ny))
+    o += MAX_STAGES * ny
     tmp = work[o:o + ny]
     o += ny
     spool_drive = work[o:o + na]
@@ -344,11 +346,13 @@ def _update_contacts(ystate, n, parent, jtype, origin, angle0, axis, dof, q_lock
 
 
 @njit
-def integrate_period(ystate, backlash_a, drive_volts, n_substeps, dt_s, n, parent, jtype, origin,
-                     angle0, axis, dof, q_lock, columns, mass, com, inertia, act, springs, feet,
-                     ground, anchors, flags, work, saved, act_out, spring_out, foot_out,
+def integrate_period(ystate, backlash_a, drive_volts, n_substeps, rk, dt_s, n, parent, jtype,
+                     origin, angle0, axis, dof, q_lock, columns, mass, com, inertia, act, springs,
+                     feet, ground, anchors, flags, work, saved, act_out, spring_out, foot_out,
                      energy) -> bool:
-    """Advance the robot by one control period in place (RK4); False on divergence.
+    """Advance the robot by one control period in place: ``n_substeps`` steps of the
+    explicit Runge-Kutta scheme ``rk`` (a packed tableau of :mod:`bbh_core.rk_schemes`,
+    at most MAX_STAGES stages); False on divergence.
 
     ``work``: float64 scratch of :func:`work_size` entries (contents ignored).
     ``saved`` (:func:`saved_size`,): receives the state before the step,
@@ -378,25 +382,32 @@ def integrate_period(ystate, backlash_a, drive_volts, n_substeps, dt_s, n, paren
         backlash_a[a] = hy.backlash(backlash_a[a], current, prm[A_UW])     # Fig 3.16
         spool_drive[a] = backlash_a[a] / prm[A_IRATED]
     h = dt_s / n_substeps
+    n_stages = rk.shape[0] - 1
+    h_weight = h / rk[n_stages, n_stages]
     for _ in range(n_substeps):
-        # the contact update leaves the kinematics of ystate = the state of RK4 stage 0
+        # the contact update leaves the kinematics of ystate = the state of stage 0
         ready = _update_contacts(ystate, n, parent, jtype, origin, angle0, axis, dof, q_lock,
                                  feet, ground, anchors, flags, scratch)
-        for stage in range(4):
+        for stage in range(n_stages):
             if stage == 0:
                 for i in range(ny):
                     tmp[i] = ystate[i]
             else:
-                c = h if stage == 3 else 0.5 * h
                 for i in range(ny):
-                    tmp[i] = ystate[i] + c * kk[stage - 1, i]
+                    acc = 0.0
+                    for j in range(stage):
+                        acc += rk[stage, j] * kk[j, i]
+                    tmp[i] = ystate[i] + h * acc
             ok = _derivatives(tmp, kk[stage], n, parent, jtype, origin, angle0, axis, dof,
                               q_lock, columns, mass, com, inertia, act, springs, feet, ground,
                               spool_drive, anchors, flags, scratch, ready and stage == 0)
             if not ok:
                 return False
         for i in range(ny):
-            ystate[i] += h / 6.0 * (kk[0, i] + 2.0 * kk[1, i] + 2.0 * kk[2, i] + kk[3, i])
+            acc = 0.0
+            for j in range(n_stages):
+                acc += rk[n_stages, j] * kk[j, i]
+            ystate[i] += h_weight * acc
         for a in range(na):
             ip = 2 * n + 3 * a + 2
             if ystate[ip] < act[a, A_PT]:
@@ -678,6 +689,8 @@ class RobotPlant:
         self.robot = robot
         self.dt_s = robot.control_period_s
         self.n_substeps = robot.integration_substeps
+        #: packed Butcher tableau of robot.integration_scheme (rk_schemes)
+        self.rk_tableau = tableau(robot.integration_scheme)
         mech = robot.mechanism
         self.tree = build_tree(robot)
         self.n = self.tree.n_dof
@@ -838,7 +851,8 @@ class RobotPlant:
         if not math.isfinite(sum(volts.tolist())):
             volts = np.where(np.isfinite(volts), volts, 0.0)
         self._outputs_fresh = False
-        ok = integrate_period(self.y, self.backlash_a, volts, self.n_substeps, self.dt_s,
+        ok = integrate_period(self.y, self.backlash_a, volts, self.n_substeps, self.rk_tableau,
+                              self.dt_s,
                               *self._kernel_args, self.anchors, self.contact_flags, self._work,
                               self._saved, self._act_out, self._spring_out, self._foot_out,
                               self._energy)
