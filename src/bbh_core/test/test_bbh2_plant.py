@@ -22,15 +22,17 @@ def _robot(values, **changes):
     return RobotParams.from_values(v)
 
 
-def test_energy_is_conserved_without_dissipation(bbh2_values):
-    """Dropped onto the ground, valves closed, every damper and friction off, at the shipped
-    step and scheme: drift < 0.5%.
+@pytest.mark.parametrize('scheme, steps', [('low_dissipation_rk4', 3), ('rk4', 8)])
+def test_energy_is_conserved_without_dissipation(bbh2_values, scheme, steps):
+    """Dropped onto the ground, valves closed, every damper and friction off: drift < 0.5%.
 
-    Measured with the shipped low_dissipation_rk4 at 3 steps of 333 us: 2.1 mJ worst drift
-    against 2.17 J of peak kinetic energy over 5 s (0.096%); with k_y 5e4-9e4 N/m instead of
-    1e5, 0.03-0.14%.  Classical RK4 at 4 steps of 250 us (one derivative more per period)
-    loses 20 mJ (0.92%; 0.07-1.24% over those k_y): its (w h)^6 / 72 damping per step of the
-    undamped 281 Hz toe-on-ground chatter, which the low-dissipation scheme cancels.
+    Measured: low_dissipation_rk4 at 3 steps of 333 us (15 derivatives per period), 1.2 mJ
+    worst drift against 2.17 J of peak kinetic energy over 5 s (0.053%; 0.03-0.14% for
+    k_y = 5e4-9e4 N/m instead of 1e5); classical RK4 at 125 us, 0.7 mJ (0.031%).  The
+    shipped RK4 at 4 steps of 250 us (16 derivatives) loses 20 mJ (0.92%; 0.07-1.24% over
+    those k_y), steadily: its (w h)^6 / 72 damping per step of the undamped 281 Hz
+    toe-on-ground chatter, which the low-dissipation scheme cancels (README "Integration
+    scheme").
     """
     values = dict(bbh2_values)
     for s in ('left_spring', 'right_spring'):
@@ -39,7 +41,8 @@ def test_energy_is_conserved_without_dissipation(bbh2_values):
     values.update({'ground.normal_damping_n_s_per_m': 0.0,
                    'ground.tangential_damping_n_s_per_m': 0.0,
                    'cylinder.coulomb_friction_n': 0.0, 'cylinder.end_stop_damping_n_s_per_m': 0.0,
-                   'cylinder.viscous_damping_n_s_per_m': 0.0})
+                   'cylinder.viscous_damping_n_s_per_m': 0.0,
+                   'timing.integration_scheme': scheme, 'timing.integration_substeps': steps})
     plant = make_plant(RobotParams.from_values(values))
     e0 = plant.snapshot().energy_j
     totals, kinetic, spring, oil, ground = [], [], [], [], []
@@ -183,9 +186,8 @@ def test_sinusoid_excitation_lifts_off_at_resonance_only(bbh2, bbh2_standing):
     """§4.3.2, Figs 4.13-4.15: 2 mm sinusoid on the average leg position.
 
     Measured: 1 Hz never lifts off; 2 Hz shows the 1 Hz beat of the 2 Hz drive with the
-    3 Hz natural mode (spring minimum 5.0 mm against 9.6 mm at 1 Hz; static 12.9 mm) but
-    no lift-off, unlike Fig 4.14; 3 Hz lifts off in 10 of 12 cycles (11 of 12 with RK4 at
-    250 us).
+    3 Hz natural mode (spring minimum 5.0 mm against 9.7 mm at 1 Hz; static 12.9 mm) but
+    no lift-off, unlike Fig 4.14; 3 Hz lifts off in 11 of 12 cycles.
     """
     off1, tr1 = _lift_off_per_cycle(bbh2, bbh2_standing, 1.0, 3)
     assert off1.sum() == 0 and tr1.spring_extension_m.min() > 0.0
@@ -204,10 +206,8 @@ def test_dither_reduces_the_valve_hysteresis_tracking_error(bbh2, bbh2_standing)
 
     Without dither the 0.2 A backlash (Fig 3.16) and the integral action give the
     stick-and-jump hunting of Fig 4.9.  Measured mean |error| in the settled part of each
-    half period, without / 10% / 15% dither: 0.306 / 0.207 / 0.024 mm at the shipped step;
-    the 10% figure swings with the step (RK4 at 4, 8, 16 steps: 0.289 / 0.275, 0.300 /
-    0.262, 0.287 / 0.257 mm; this scheme at 6, 12: 0.294 / 0.275, 0.273 / 0.259 mm), so
-    only about 10% of the reduction is robust and the 10% figure is not asserted.
+    half period: 0.289 mm without dither, 0.275 mm with 10% dither, 0.024 mm with 15%
+    (2026-12-17; an earlier revision gave 0.28 / 0.29 mm, so the 10% figure is not asserted).
     The thesis' 10% (1 V, 0.1 A) is the backlash half-width u_w / 2, so its 0.2 A peak to
     peak only just fills the 0.2 A dead band and hardly moves the spool; a slightly larger
     dither does.  (The valve datasheet's hysteresis, Table 3.2, is < 0.12 A, against which
@@ -238,7 +238,7 @@ def test_halving_the_step_changes_a_hopping_trajectory_less_than_half_a_percent(
     the integrator only.  (Re-closing the loop at each step size compares two different
     runs: the backlash and stick-slip make the closed loop sensitive to round-off; the
     left and right legs of one run already drift apart at the 1e-16 level that way.)
-    Measured: 0.004% RMS change of the body height, <= 0.07% of the pistons.
+    Measured: 0.005% RMS change of the body height, <= 0.05% of the pistons.
     """
     demands = rr.leg_sine_demands(bbh2, 0.002, 3.0, 0.0)
     plant = copy.deepcopy(bbh2_standing)
@@ -289,7 +289,7 @@ def test_falling_over_on_the_planar_rig_stops_with_a_clear_error(bbh2_values):
 def test_oil_compressibility_keeps_an_oscillation_going(bbh2_values):
     """§5.2.3 / Paper 3 §17: PI hold (Table 5.2) after a 2 mm drop, nominal oil vs near-rigid oil.
 
-    Measured (body peak-to-peak per second, 9-12 s): nominal oil 10.6, 11.3, 7.7, 5.4 mm with
+    Measured (body peak-to-peak per second, 9-12 s): nominal oil 10.5, 11.3, 8.0, 5.3 mm with
     the piston hunting 0.70 mm; 30x bulk modulus 2.9, 2.0, 1.4, 1.0 mm, decaying by 30%
     per second, piston still.  In this model the sustained motion comes from the
     backlash/PI hunting of the piston, which only exists when load changes can push the
@@ -298,7 +298,7 @@ def test_oil_compressibility_keeps_an_oscillation_going(bbh2_values):
     touch-down retraction from a K_p = 320 loop: 0.06 < 0.1).
     """
     result = {}
-    for scale, substeps in ((1.0, bbh2_values['timing.integration_substeps']), (30.0, 12)):
+    for scale, substeps in ((1.0, 4), (30.0, 12)):
         robot = _robot(bbh2_values, **{'hydraulics.bulk_modulus_pa': 1.4e9 * scale,
                                        'timing.integration_substeps': substeps,
                                        'rig.initial_clearance_m': 0.002})

@@ -56,8 +56,8 @@ def steady(bbh2):
 def test_hop_frequency_is_the_measured_one_within_15_percent(steady):
     """§5.2.3: 2.25 Hz at S = 0.01, 2.15 Hz at S = 0.02, the frequency falling a little with S.
 
-    Measured (8-14 s): S = 0.01: 2.00 Hz, S = 0.02: 1.88 Hz (-11 %, -13 %; within 1.2 % the
-    same from touchdown to touchdown as from the l_s cycles), l_s 25.4-25.6 mm
+    Measured (8-14 s): S = 0.01: 2.00 Hz, S = 0.02: 1.90 Hz (-11 %, -12 %; the same from
+    touchdown to touchdown as from the l_s cycles), l_s 25.5 mm
     amplitude (51 mm peak, static 12.9 mm) for both, lift-off in every cycle.  The model's
     hops are higher than the robot's: each stance ends with the leg valves fully open and
     the pistons pushed back, i.e. the hop is limited by the actuator's force capacity
@@ -120,14 +120,14 @@ def test_s0_oscillation_is_sustained_with_compressible_oil_and_dies_with_rigid_o
     robot keeps oscillating; Paper 3 §17: because of the oil compressibility.
 
     Measured, l_s peak-to-peak (10 Hz low-pass) per 2 s from 2 s to 24 s: nominal oil
-    14.4, 6.7, 8.7, 5.9, 4.4, 7.7, 7.5, 2.4, 3.8, 3.4, 4.7 mm (irregular bursts of the
+    14.8, 7.1, 3.6, 5.3, 9.7, 12.3, 5.6, 6.6, 5.5, 3.8, 3.5 mm (irregular bursts of the
     3 Hz bounce, never lifting off); 30x bulk modulus 14.6, 7.2, 3.6, 1.8, 0.9, 0.5, 0.2,
     0.1 mm, halving every 2 s.  Without the dither the nominal oil still keeps about 1.9 mm
     ptp going (rigid oil: decays to 0 the same way); the dither's hunting makes it burstier.
     """
     from bbh_core.params import RobotParams
     out = {}
-    for scale, substeps in ((1.0, bbh2_values['timing.integration_substeps']), (30.0, 12)):
+    for scale, substeps in ((1.0, 4), (30.0, 12)):
         v = dict(bbh2_values)
         v.update({'hydraulics.bulk_modulus_pa': 1.4e9 * scale,
                   'timing.integration_substeps': substeps})
