@@ -485,6 +485,11 @@ class SimNode(Node):
         self._cmd = self.handshake()
         if self._cmd is None:
             return False
+        # the recorders seen at start-up hold the run back from its first period on, not only
+        # once they have reported progress (a slow first batch overflowed their queues); their
+        # silence counts from here, after a handshake that can take seconds on a loaded host
+        for name in self.recorder_status:
+            self.back_pressure.expect(name, time.monotonic())
         self.get_logger().info('graph connected, running')
         self._wall_start = time.monotonic()
         return True

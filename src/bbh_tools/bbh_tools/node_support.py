@@ -305,6 +305,13 @@ class RecorderBackPressure:
         self.given_up: set[str] = set()
         self._floor_ns: int | None = None
 
+    def expect(self, name: str, now_s: float) -> None:
+        """Recorder ``name`` is in the graph (seen at start-up) but may not have reported yet:
+        count it as having recorded nothing past sim time 0, so the run cannot get more than
+        ``max_lag_ns`` ahead of it before its first report (its first batch can come late)."""
+        if name not in self.recorded_ns and name not in self.given_up:
+            self.report(name, 0, now_s)
+
     def report(self, name: str, recorded_ns: int, now_s: float) -> None:
         """Recorder ``name`` has recorded everything up to sim time ``recorded_ns``."""
         if name in self.given_up:

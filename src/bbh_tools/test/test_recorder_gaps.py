@@ -107,6 +107,24 @@ def test_back_pressure_waits_for_the_slowest_recorder_with_hysteresis():
         RecorderBackPressure(-1, 1.0)
 
 
+def test_back_pressure_holds_the_run_for_a_recorder_that_has_not_reported_yet():
+    """A recorder seen at start-up counts as having recorded nothing past t = 0: without
+    that the first periods ran free until its first (late) batch and overflowed its queues
+    (test_recorder_backpressure lost periods 1-42 once in CI)."""
+    from bbh_tools.node_support import RecorderBackPressure
+    ms = 1_000_000
+    bp = RecorderBackPressure(max_lag_ns=20 * ms, stall_timeout_s=3.0)
+    bp.expect('/rec', now_s=0.0)
+    assert not bp.must_wait(20 * ms) and bp.must_wait(21 * ms)
+    bp.report('/rec', 15 * ms, now_s=0.1)
+    assert bp.caught_up(21 * ms)
+    bp.expect('/rec', now_s=0.2)                     # a later expect() does not rewind it
+    assert bp.lag_s(21 * ms) == pytest.approx(0.006)
+    assert bp.give_up_stalled(40 * ms, now_s=5.0) == ['/rec']   # silent: given up as before
+    bp.expect('/rec', now_s=6.0)
+    assert not bp.must_wait(10 ** 12)                # and not expected again
+
+
 def test_back_pressure_gives_up_a_silent_lagging_recorder_only():
     from bbh_tools.node_support import RecorderBackPressure
     ms = 1_000_000
