@@ -18,15 +18,17 @@ DURATION_S = 3.0
 _PERIODS_RE = re.compile(r'periods integrated: (\d+)')
 
 
-def _call(node, client, request) -> int:
-    """Call a simulator service; returns the periods integrated that it reports."""
+def _call(node, client, request, with_message=False):
+    """Call a simulator service; returns the periods integrated that it reports (and the
+    answer's message if ``with_message``)."""
     import rclpy
     assert client.wait_for_service(timeout_sec=30.0)
     future = client.call_async(request)
     rclpy.spin_until_future_complete(node, future, timeout_sec=30.0)
     assert future.done(), 'service call not answered'
     assert future.result().success
-    return int(_PERIODS_RE.search(future.result().message).group(1))
+    periods = int(_PERIODS_RE.search(future.result().message).group(1))
+    return (periods, future.result().message) if with_message else periods
 
 
 def test_pause_then_reset_restarts_the_run_at_period_zero(tmp_path):
@@ -59,8 +61,17 @@ def test_pause_then_reset_restarts_the_run_at_period_zero(tmp_path):
                 time.sleep(0.05)
             time.sleep(0.3)
             _call(node, pause, SetBool.Request(data=True))
-            time.sleep(0.3)                     # the period in flight completes
-            paused_at = _call(node, pause, SetBool.Request(data=True))
+            # the pause takes effect after the period in flight, which waits for its command
+            # (once, under CI load, for more than 0.3 s): ask until the answer says paused
+            deadline = time.monotonic() + 60
+            while True:
+                paused_at, message = _call(node, pause, SetBool.Request(data=True),
+                                           with_message=True)
+                if message.startswith('paused;') or time.monotonic() > deadline:
+                    break
+                assert message.startswith('pausing after the period in flight;'), message
+                time.sleep(0.05)
+            assert message.startswith('paused;'), message
             time.sleep(0.5)
             assert _call(node, pause, SetBool.Request(data=True)) == paused_at, \
                 'periods kept running while paused'

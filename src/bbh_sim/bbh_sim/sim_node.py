@@ -37,7 +37,9 @@ Services:
   0 too, which restarts a controller's demand (it runs on period_index·dt);
   controller internal state is not the simulator's to reset.
 - ``~/pause`` (std_srvs/SetBool): ``true`` stops at the next period boundary
-  (no /clock, no samples; the node keeps serving), ``false`` resumes.  A
+  (no /clock, no samples; the node keeps serving), ``false`` resumes.  The
+  answer says ``paused`` once no period is in flight, else ``pausing after
+  the period in flight``.  A
   paused lock-step run continues exactly as it would have without the pause.
   ``pause_at_s`` pauses the same way by itself when sim time reaches it (a
   breakpoint, logged as ``paused at period k``).
@@ -177,6 +179,7 @@ class SimNode(Node):
         self.malformed_commands = 0
         self.missed_commands = 0
         self.paused = False
+        self.in_period = False                  # inside step(): a pause waits for its end
         self.reset_requested = False
         self.resets = 0
         self.timing = {'integrate_s': 0.0, 'publish_s': 0.0, 'truth_s': 0.0, 'wait_s': 0.0,
@@ -275,8 +278,10 @@ class SimNode(Node):
     def _on_pause(self, request, response):
         self.paused = bool(request.data)
         response.success = True
-        response.message = (f'{"paused" if self.paused else "running"}; periods integrated: '
-                            f'{self.plant.period_index}')
+        state = 'running'
+        if self.paused:     # a request served while a period waits for its command
+            state = 'pausing after the period in flight' if self.in_period else 'paused'
+        response.message = f'{state}; periods integrated: {self.plant.period_index}'
         return response
 
     # ------------------------------------------------------------------ start-up
@@ -523,7 +528,11 @@ class SimNode(Node):
             if self._cmd is None:
                 return False
             self._wall_start = time.monotonic()
-        self.step(self.k, self._cmd)
+        self.in_period = True
+        try:
+            self.step(self.k, self._cmd)
+        finally:
+            self.in_period = False
         self._cmd = None
         self.k += 1
         self.periods_run += 1
