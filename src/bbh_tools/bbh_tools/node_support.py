@@ -306,11 +306,20 @@ class RecorderBackPressure:
         self._floor_ns: int | None = None
 
     def expect(self, name: str, now_s: float) -> None:
-        """Recorder ``name`` is in the graph (seen at start-up) but may not have reported yet:
-        count it as having recorded nothing past sim time 0, so the run cannot get more than
-        ``max_lag_ns`` ahead of it before its first report (its first batch can come late)."""
-        if name not in self.recorded_ns and name not in self.given_up:
-            self.report(name, 0, now_s)
+        """Recorder ``name`` is in the graph (seen at start-up) and the run starts now.
+
+        One that has not reported yet counts as having recorded nothing past
+        sim time 0, so the run cannot get more than ``max_lag_ns`` ahead of it
+        before its first report (its first batch can come late).  Its silence
+        counts from ``now_s`` in any case: a recorder reports only when its
+        recorded time moves, so one that reported t = 0 during a handshake of
+        seconds was otherwise given up at the first wait (CI, 302 periods lost).
+        """
+        if name in self.given_up:
+            return
+        self.recorded_ns.setdefault(name, 0)
+        self.reported_at_s[name] = now_s
+        self._floor_ns = min(self.recorded_ns.values())
 
     def report(self, name: str, recorded_ns: int, now_s: float) -> None:
         """Recorder ``name`` has recorded everything up to sim time ``recorded_ns``."""

@@ -125,6 +125,21 @@ def test_back_pressure_holds_the_run_for_a_recorder_that_has_not_reported_yet():
     assert not bp.must_wait(10 ** 12)                # and not expected again
 
 
+def test_back_pressure_counts_a_recorders_silence_from_the_start_of_the_run():
+    """A recorder reports only when its recorded time moves: one that reported t = 0 while
+    the handshake took 4 s was given up at the first wait, 10 ms into the run, and the
+    recording lost 305 periods (CI, and here under 4 busy loops)."""
+    from bbh_tools.node_support import RecorderBackPressure
+    ms = 1_000_000
+    bp = RecorderBackPressure(max_lag_ns=20 * ms, stall_timeout_s=3.0)
+    bp.report('/rec', 0, now_s=0.0)                  # during the handshake
+    bp.expect('/rec', now_s=4.0)                     # the run starts
+    assert bp.must_wait(21 * ms)
+    assert bp.give_up_stalled(21 * ms, now_s=4.01) == []
+    assert bp.give_up_stalled(21 * ms, now_s=6.9) == []
+    assert bp.give_up_stalled(21 * ms, now_s=7.1) == ['/rec']
+
+
 def test_back_pressure_gives_up_a_silent_lagging_recorder_only():
     from bbh_tools.node_support import RecorderBackPressure
     ms = 1_000_000
