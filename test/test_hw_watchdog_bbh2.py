@@ -21,15 +21,16 @@ from conftest import INSTALL, REPO
 from hw_harness import Probe, diag_values, wait_for_log
 
 DOMAIN = 162
-DURATION_S = 5.0
-SATURATION = 0.02              # §5.2.3: hops every cycle on the full model (README "Scenarios").
-                               # After the watchdog's null the 0.2 A backlash holds each spool where
-                               # it was (up to +/-0.1 open); a leg valve left open to tank retracts
-                               # the legs in flight (regenerative circuit) and the robot lands folded:
-                               # in-process, nulled at 4.0-4.3 s, S = 0.03 falls at 4.55-4.66 s,
-                               # S = 0.02 only after 4.95 s (DURATION_S = 5 s)
-KILL_PERIOD = 4600             # 2.6 s after engagement at 2.0 s: well into hopping, and < 0.4 s
-                               # before the end, so the run ends before the nulled robot folds
+KILL_PERIOD = 4600             # 2.6 s after engagement at 2.0 s: well into hopping
+# After the watchdog's null the 0.2 A backlash holds each spool where it was (up to +/-0.1
+# open); a leg valve left open to tank retracts the legs (regenerative circuit) and the robot
+# lands folded, which ends the run ("robot fell").  How soon depends on the hop phase of the
+# null: in-process (RK4 x 4), nulled every 10 ms from 4.3 to 4.8 s, the fall came 0.282 s
+# after the null at the earliest (1.6 s after it at 4.6 s; 0.286 s with the low-dissipation
+# scheme).  So the run ends 0.15 s after the kill, whatever the phase.
+DURATION_S = round(KILL_PERIOD / 1000 + 0.15, 3)
+SATURATION = 0.02              # §5.2.3: hops every cycle on the full model (README "Scenarios")
+DIAGNOSTICS_PERIOD_S = 0.02    # hw's periodic /diagnostics, so "latched to the end" is seen
 WATCHDOG_PERIODS = 3           # config/bbh2.yaml bbh_hw watchdog default (issue 5)
 # hw's wall-clock answer window, widened so that a loaded host cannot make the live
 # controller look dead before the kill (the watchdog counts periods, not seconds)
@@ -46,8 +47,8 @@ def test_kill_controller_while_bbh2_hops(tmp_path):
     sim = sc.overlay['bbh_sim']['ros__parameters']
     sim.update(duration_s=DURATION_S, pause_at_s=KILL_PERIOD / 1000,
                command_timeout_s=4 * HW_ANSWER_TIMEOUT_S)
-    sc.overlay.setdefault('bbh_hw', {}).setdefault('ros__parameters', {})[
-        'answer_timeout_s'] = HW_ANSWER_TIMEOUT_S
+    sc.overlay.setdefault('bbh_hw', {}).setdefault('ros__parameters', {}).update(
+        answer_timeout_s=HW_ANSWER_TIMEOUT_S, diagnostics_period_s=DIAGNOSTICS_PERIOD_S)
     nodes, topics, wait_for = scenarios.GRAPHS[sc.graph]
     topics = tuple(topics) + (('/bbh/daq/sample', 'bbh_msgs/msg/DaqSample'),
                               ('/bbh/daq/command', 'bbh_msgs/msg/DaqCommand'))
@@ -92,6 +93,7 @@ def test_kill_controller_while_bbh2_hops(tmp_path):
     after = [k for k in volts if k > j + WATCHDOG_PERIODS]
     assert len(after) >= n - TAIL - j - WATCHDOG_PERIODS - 1
     assert all(np.all(volts[k] == 0.0) for k in after)
-    # latched to the end of the run
-    assert diags[-1]['fault'] == faulted[0]['fault']
-    assert int(diags[-1]['period_index']) >= n - 1000
+    # latched to the end of the run: every periodic report after the fault carries it
+    later = [d for d in diags if int(d['period_index']) > int(faulted[0]['fault_period'])]
+    assert len(later) >= 4 and all(d['fault'] == faulted[0]['fault'] for d in later)
+    assert int(diags[-1]['period_index']) >= n - TAIL - DIAGNOSTICS_PERIOD_S * 1000

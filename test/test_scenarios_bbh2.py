@@ -201,8 +201,8 @@ def test_sine_excitation_lifts_off_at_3_hz_and_not_at_1_hz(sine):
     Measured through the graph (6 s runs): 3 Hz lifts off in every l_s cycle from the
     scenario's analysis start (4 s, 2 s after the sine starts; the second cycle of the
     build-up at 3.7 s stays 0.3 mm loaded), l_s at 2.9-3.0 Hz; 1 Hz never lifts off, judged
-    from 3 s.  The 1 Hz margin is small: the 1 Hz sine also drives the 3 Hz bounce mode, and
-    the in-process loop (no estimator in the path) touches l_s = 0 in 3 of 8 cycles.
+    from 3 s: in-process its spring never falls below 9.9 mm from 3 s (RK4 x 4; 10.3 mm with
+    RK4 x 8 and with the low-dissipation scheme), far above the 3 mm stance threshold.
     """
     from bbh_tools.scenario_analysis import hopping_metrics
     _, runs = sine
@@ -212,4 +212,15 @@ def test_sine_excitation_lifts_off_at_3_hz_and_not_at_1_hz(sine):
     assert m3['lift_off_fraction'] == 1.0 and m3['truth']['lift_off_fraction'] == 1.0
     assert math.isclose(m3['hop_frequency_hz'], 3.0, rel_tol=0.1)
     assert m3['flight_fraction_truth'] > 0.15
-    assert m1['lift_off_fraction'] == 0.0 and m1['flight_fraction_truth'] == 0.0
+    # 1 Hz: both feet on the ground in every period, and the estimated spring stays loaded
+    # above the stance threshold (its minimum is about 9.7 mm; README "Scenarios").  The
+    # cycle-based lift-off fraction is undefined when no l_s cycle reaches the 1.5 mm counted
+    # as one (MIN_CYCLE_AMPLITUDE_M), as with the low-dissipation scheme, so it is not used.
+    series = runs[1.0]['series']
+    keep = series.time_s >= 3.0
+    assert m1['flight_fraction_truth'] == 0.0
+    assert m1['lift_off_fraction'] in (0.0, None)
+    import yaml
+    est = yaml.safe_load((REPO / 'config' / 'estimator_bbh2.yaml').read_text())
+    on_threshold_m = est['bbh_estimator']['ros__parameters']['estimator']['on_threshold_m']
+    assert series.spring_displacement_m[keep].min() > on_threshold_m
