@@ -287,6 +287,7 @@ class _OpenSegment:
     connections: dict[str, Any]         # topic -> rosbags Connection
     start_ns: int                       # message time of its first message [ns]
     messages: int = 0
+    latest_ns: int = 0                  # newest message time written to it [ns]
 
 
 class SegmentedBagWriter:
@@ -422,8 +423,10 @@ class SegmentedBagWriter:
         """Append one serialised (CDR) message stamped ``timestamp_ns`` [ns] of message time.
 
         A new segment starts when the timestamp is at least one segment
-        duration after the current segment's first message (or that far
-        before it, e.g. after a sim reset).
+        duration after the current segment's first message, or earlier than
+        the newest message already in it (time went back: a sim reset).  A
+        reader takes segments in order and each in timestamp order, so the
+        messages of a run before a reset never interleave with those after it.
 
         :raises BagWriteError: unknown topic, negative timestamp, closed writer, I/O error.
         """
@@ -433,7 +436,7 @@ class SegmentedBagWriter:
         # checked before it reaches rosbags, whose mcap writer updates its index before
         # encoding and would be left inconsistent by a bad stamp or payload.
         if (seg is None or type(timestamp_ns) is not int or timestamp_ns < 0
-                or not seg.start_ns - span < timestamp_ns < seg.start_ns + span
+                or not seg.latest_ns <= timestamp_ns < seg.start_ns + span
                 or not isinstance(raw_cdr_bytes, (bytes, memoryview))):
             self._check_open()
             timestamp_ns = self._checked_stamp(timestamp_ns)
@@ -442,7 +445,7 @@ class SegmentedBagWriter:
             except TypeError:
                 raise BagWriteError(f'message data for {topic} must be bytes (serialised '
                                     f'CDR), got {type(raw_cdr_bytes).__name__}') from None
-            if seg is None or not seg.start_ns - span < timestamp_ns < seg.start_ns + span:
+            if seg is None or not seg.latest_ns <= timestamp_ns < seg.start_ns + span:
                 if topic not in self._topics:
                     raise self._unknown_topic(topic)
                 seg = self._roll(timestamp_ns)
@@ -455,6 +458,7 @@ class SegmentedBagWriter:
             raise BagWriteError(f'writing {topic} at {timestamp_ns} ns to '
                                 f'{str(seg.path)!r} failed: {exc}') from exc
         seg.messages += 1
+        seg.latest_ns = timestamp_ns
         self._message_count += 1
         self._unflushed += 1
         if self._unflushed >= self.flush_max_messages or \
@@ -569,7 +573,7 @@ class SegmentedBagWriter:
                 # Committing every flush must be cheap: no fsync (a killed process loses
                 # nothing the OS already has; a power cut is not covered).
                 storage.conn.execute('PRAGMA synchronous=OFF')
-            seg = _OpenSegment(index, path, writer, {}, timestamp_ns)
+            seg = _OpenSegment(index, path, writer, {}, timestamp_ns, latest_ns=timestamp_ns)
             for topic in self._topics:
                 self._add_connection(seg, topic)
         except BagError:

@@ -208,6 +208,26 @@ def test_segmenting_by_message_timestamp(tmp_path, ts):
     assert data[0][0] == 1_000 and len(data) == 1001        # sorted by time
 
 
+def test_a_reset_inside_a_segment_starts_a_new_one(tmp_path, ts):
+    """A sim reset 0.3 s into a 1 s segment: the times after it fell inside the open segment's
+    window and were merged by time with the run before it, so a player interleaved the two
+    runs.  Time going back now starts a segment, and the stream keeps the runs apart."""
+    out = tmp_path / 'rec'
+    raw = [_cdr(ts, _string(ts, f'run {r} period {k}')) for r in (0, 1) for k in range(300)]
+    with bag.SegmentedBagWriter(out, segment_duration_ns=1_000_000_000, typestore=ts) as w:
+        w.add_topic('/chatter', 'std_msgs/msg/String')
+        for k in range(300):
+            w.write('/chatter', k * 1_000_000, raw[k])
+        w.write('/chatter', 299_000_000, raw[0])          # the same time again: no new segment
+        assert w.segment_count == 1
+        for k in range(200):                              # reset: sim time from 0 again
+            w.write('/chatter', k * 1_000_000, raw[300 + k])
+        assert w.segment_count == 2
+    _, messages = bag.open_raw_messages(out)
+    got = [r for _, _, r in messages]
+    assert got == raw[:300] + [raw[0]] + raw[300:500]
+
+
 def test_single_plain_bag(tmp_path, ts):
     path = tmp_path / 'plain'
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
