@@ -1107,9 +1107,11 @@ def read_recording(path: str | os.PathLike[str], topics: Iterable[str] | None = 
     :param recover_crashed: run :func:`recover` first.  If False, crashed
         segments raise :class:`BagCorruptError`, except the segment a live
         writer is still filling, which is skipped.
-    :returns: ``{topic: [(timestamp_ns, message), ...]}`` sorted by timestamp
-        [ns]; every recorded (or requested) topic is a key, possibly with an
-        empty list.  Messages are rosbags message objects.
+    :returns: ``{topic: [(timestamp_ns, message), ...]}`` segment by segment,
+        each sorted by timestamp [ns]: time order, except that the run after a
+        sim reset (a new segment, see :meth:`SegmentedBagWriter.write`) follows
+        the run before it; every recorded (or requested) topic is a key,
+        possibly with an empty list.  Messages are rosbags message objects.
     :raises BagNotFoundError: missing path; :class:`TopicNotFoundError` for a
         requested topic that is not recorded.
     :raises BagCorruptError: unreadable metadata, storage or message data.
@@ -1123,11 +1125,14 @@ def read_recording(path: str | os.PathLike[str], topics: Iterable[str] | None = 
         if wanted is None or topic in wanted:
             out.setdefault(topic, [])
     decoder = _Decoder()
-    for bag in bags:
+    for bag in bags:                  # segment by segment, each in time order, as playback
+        start = {topic: len(msgs) for topic, msgs in out.items()}
         _read_bag(bag, wanted, decoder, out)
+        for topic, msgs in out.items():
+            tail = msgs[start.get(topic, 0):]
+            tail.sort(key=lambda pair: pair[0])
+            msgs[start.get(topic, 0):] = tail
     _check_wanted(root, wanted, out)
-    for msgs in out.values():
-        msgs.sort(key=lambda pair: pair[0])
     return out
 
 

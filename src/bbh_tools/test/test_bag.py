@@ -205,7 +205,8 @@ def test_segmenting_by_message_timestamp(tmp_path, ts):
     with Reader(segs[10]) as reader:
         assert reader.message_count == 1
     data = bag.read_recording(out)['/chatter']
-    assert data[0][0] == 1_000 and len(data) == 1001        # sorted by time
+    assert len(data) == 1001 and data[-1][0] == 1_000       # the run after the reset follows
+    assert [t for t, _ in data[:-1]] == [5_000_000_000 + k * 1_000_000 for k in range(1000)]
 
 
 def test_a_reset_inside_a_segment_starts_a_new_one(tmp_path, ts):
@@ -226,6 +227,9 @@ def test_a_reset_inside_a_segment_starts_a_new_one(tmp_path, ts):
     _, messages = bag.open_raw_messages(out)
     got = [r for _, _, r in messages]
     assert got == raw[:300] + [raw[0]] + raw[300:500]
+    texts = [m.data for _, m in bag.read_recording(out)['/chatter']]
+    assert texts == [f'run 0 period {k}' for k in range(300)] + ['run 0 period 0'] + \
+        [f'run 1 period {k}' for k in range(200)]
 
 
 def test_single_plain_bag(tmp_path, ts):
