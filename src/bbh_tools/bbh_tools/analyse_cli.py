@@ -8,7 +8,9 @@ Usage::
 
 ``--kind auto`` (default) picks ``hopping`` when the recording holds the
 estimator's ``/bbh/estimation/hopper_state`` (the BBH2 scenarios), else
-``bench``.
+``bench``.  A recording across simulator resets holds several runs (sim time
+goes back to 0 at each): both kinds analyse the last one and report how many
+there were (``runs``).
 
 **hopping** (thesis §5.2.3, Fig 5.16; issue 4's estimator validation): from
 ``--start-s`` [s] of sim time on, hop frequency, spring-displacement
@@ -285,7 +287,8 @@ def _run_hopping(args: argparse.Namespace, path: pathlib.Path,
                                      window_s=(args.start_s, float(series.time_s[-1])))
         except OSError as exc:
             raise AnalyseError(f'cannot write plot {str(plot_path)!r}: {exc}') from None
-    out = {'kind': 'hopping', 'bag': str(path), 'rig': rig, 'start_s': args.start_s,
+    out = {'kind': 'hopping', 'bag': str(path), 'rig': rig, 'runs': series.runs,
+           'start_s': args.start_s,
            'end_s': float(series.time_s[-1]), **metrics, 'estimator_score': score,
            'plot': str(plot_path) if plot_path is not None else None}
     if args.json:
@@ -295,16 +298,19 @@ def _run_hopping(args: argparse.Namespace, path: pathlib.Path,
     def fmt(x, scale=1.0, digits=2):
         return '-' if x is None else f'{x * scale:.{digits}f}'
     truth = metrics.get('truth') or {}
-    lines = [f'recording: {path}',
-             f'window: {args.start_s:g} s to {series.time_s[-1]:.3f} s of sim time '
-             f'({metrics["periods"]} periods)',
-             f'{"":24} {"estimator":>10} {"simulator":>10}',
-             f'{"hop frequency [Hz]":24} {fmt(metrics["hop_frequency_hz"]):>10} '
-             f'{fmt(truth.get("hop_frequency_hz")):>10}',
-             f'{"l_s amplitude [mm]":24} {fmt(metrics["spring_displacement_amplitude_m"], 1e3):>10} '
-             f'{fmt(truth.get("spring_displacement_amplitude_m"), 1e3):>10}',
-             f'{"lift-off fraction":24} {fmt(metrics["lift_off_fraction"]):>10} '
-             f'{fmt(truth.get("lift_off_fraction")):>10}']
+    lines = [f'recording: {path}']
+    if series.runs > 1:
+        lines.append(f'{series.runs} runs in the recording (simulator resets): '
+                     'analysing the last')
+    lines += [f'window: {args.start_s:g} s to {series.time_s[-1]:.3f} s of sim time '
+              f'({metrics["periods"]} periods)',
+              f'{"":24} {"estimator":>10} {"simulator":>10}',
+              f'{"hop frequency [Hz]":24} {fmt(metrics["hop_frequency_hz"]):>10} '
+              f'{fmt(truth.get("hop_frequency_hz")):>10}',
+              f'{"l_s amplitude [mm]":24} {fmt(metrics["spring_displacement_amplitude_m"], 1e3):>10} '
+              f'{fmt(truth.get("spring_displacement_amplitude_m"), 1e3):>10}',
+              f'{"lift-off fraction":24} {fmt(metrics["lift_off_fraction"]):>10} '
+              f'{fmt(truth.get("lift_off_fraction")):>10}']
     if score is not None:
         ms = lambda x: fmt(x, 1e3, 1)  # noqa: E731
         lines += [
@@ -361,6 +367,12 @@ def _run(args: argparse.Namespace) -> int:
         raise AnalyseError(f'no {PARAMS_FILE_NAME} in {str(recording_dir)!r} or its parent '
                            'to take the piston area from; pass --piston-area-m2')
 
+    from bbh_tools.scenario_analysis import last_run
+    runs = 1                     # a recording with sim resets: analyse its last run
+    for topic in (REFERENCE_TOPIC, state_topic):
+        if data.get(topic):
+            data[topic], n = last_run(data[topic])
+            runs = max(runs, n)
     ref_ns, demand_ref = _topic_series(data, REFERENCE_TOPIC, ['position[0]'])
     if args.source == 'measured':
         fields = ['joints.position[0]', 'pressures[0].fluid_pressure']
@@ -398,7 +410,7 @@ def _run(args: argparse.Namespace) -> int:
         out = metrics.to_dict()
         out.update({
             'bag': str(path), 'source': args.source, 'state_topic': state_topic,
-            'counts': counts, 'start_stamp_ns': int(t_ns[0]),
+            'runs': runs, 'counts': counts, 'start_stamp_ns': int(t_ns[0]),
             'duration_s': float(t_s[-1]), 'piston_area_m2': area,
             'params_file': str(params_path) if params_path is not None else None,
             'plot': str(plot_path) if plot_path is not None else None,
@@ -417,6 +429,7 @@ def _run(args: argparse.Namespace) -> int:
         from bbh_tools.bench_report import format_summary
         extra: dict[str, Any] = {
             'recording': str(path),
+            **({'runs': f'{runs} (simulator resets): analysing the last'} if runs > 1 else {}),
             'source': f'{args.source} ({state_topic})',
             'samples': f'{t_s.shape[0]} over {t_s[-1]:.3f} s '
                        f'(first {args.settle_s:g} s excluded)',

@@ -37,24 +37,51 @@ class HoppingSeries:
     spring_displacement_m: np.ndarray
     truth_spring_extension_m: np.ndarray
     in_contact: np.ndarray
+    runs: int = 1                   # runs in the recording (1 + sim resets); these are the last
 
 
 def _stamp_s(msg) -> float:
     return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
 
+def _stamp_ns(msg) -> int:
+    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+
+
+def last_run(messages: list) -> tuple[list, int]:
+    """The messages of one topic after the last simulator reset, and how many runs there were.
+
+    ``messages``: ``[(timestamp_ns, msg), ...]`` in recorded order
+    (:func:`bbh_tools.bag.read_recording`), each ``msg`` with a header stamped in
+    sim time.  A reset sends sim time back to 0, so a run ends where a
+    header stamp is earlier than the one before it.  (Keyed by period alone,
+    the periods after a reset replaced the same periods before it and the
+    rest of the earlier run stayed: two runs mixed without a word.)
+    """
+    start, runs, prev = 0, 1, -1
+    for i, (_, msg) in enumerate(messages):
+        t = _stamp_ns(msg)
+        if t < prev:
+            start, runs = i, runs + 1
+        prev = t
+    return messages[start:], runs
+
+
 def _last_per_period(messages) -> dict[int, Any]:
-    """period_index -> last message of that period (the start-up handshake may repeat 0)."""
-    return {int(m.period_index): m for _, m in messages}
+    """period_index -> last message of that period in the last run (:func:`last_run`; the
+    start-up handshake may repeat period 0)."""
+    return {int(m.period_index): m for _, m in last_run(messages)[0]}
 
 
 def hopping_series(bag: pathlib.Path) -> HoppingSeries:
-    """Read the estimator and truth spring signals of a recording.
+    """Read the estimator and truth spring signals of a recording (its last run,
+    :func:`last_run`; ``runs`` says how many it holds).
 
     :raises ValueError: when the recording has no HopperState messages.
     """
     from .bag import read_recording
     data = read_recording(bag, topics=[TOPIC_HOPPER, TOPIC_BODY])
+    runs = last_run(data[TOPIC_HOPPER])[1]
     est = _last_per_period(data[TOPIC_HOPPER])
     if not est:
         raise ValueError(f'{bag}: no {TOPIC_HOPPER} messages recorded')
@@ -70,7 +97,7 @@ def hopping_series(bag: pathlib.Path) -> HoppingSeries:
         if b is not None and len(b.spring_extension_m) == n_legs:
             ls_true[i] = b.spring_extension_m
             contact[i] = np.asarray(b.in_contact, dtype=bool)
-    return HoppingSeries(t, ls.reshape(len(ks), n_legs), ls_true, contact)
+    return HoppingSeries(t, ls.reshape(len(ks), n_legs), ls_true, contact, runs)
 
 
 def _finite(x: float) -> float | None:

@@ -93,9 +93,9 @@ def _header(t_s: float) -> NS:
     return NS(stamp=NS(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000), frame_id='')
 
 
-def recording(reference_every: int = 1) -> dict:
+def recording(reference_every: int = 1, friction_n: float = 105.0) -> dict:
     """Fake ``read_recording`` result: measured friction 105 N, ground truth 80 N."""
-    t, demand, position, pressure = stall_trace(105.0)
+    t, demand, position, pressure = stall_trace(friction_n)
     _, _, truth_position, truth_pressure = stall_trace(80.0)
     measured = np.round(position / ADC_STEP_M) * ADC_STEP_M
     out = {'/bbh/control/reference': [], '/bbh/hw/state': [], '/bbh/sim/plant_state': []}
@@ -197,6 +197,23 @@ def test_text_summary_compares_with_thesis(rec, data, install, capsys):
     assert 'F_c = 105 N' in out and '0.084 mm*s' in out and '0.09 mm*s' in out
     assert 'configured F_c: 105 N' in out
     assert not (rec / 'bench.png').exists()
+
+
+def test_a_recording_with_a_sim_reset_is_analysed_on_its_last_run(rec, data, install, capsys):
+    """A run with 300 N of friction, a sim reset (sim time back to the start), then the
+    105 N run: the stall of the last run is reported, and that the recording held two runs
+    (merged by time, the two runs' samples used to interleave)."""
+    other = recording(friction_n=300.0)            # the run before the reset
+    both = {topic: other[topic] + data[topic] for topic in data}
+    install(FakeBag(both))
+    assert main([str(rec), '--json', '--no-plot']) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result['runs'] == 2
+    assert result['counts']['/bbh/hw/state'] == 2000
+    assert result['stall_count'] == 1
+    assert result['stalls'][0]['friction_estimate_n'] == pytest.approx(105.0, rel=0.02)
+    assert main([str(rec), '--no-plot']) == 0
+    assert '2 (simulator resets): analysing the last' in capsys.readouterr().out
 
 
 def test_truth_source_uses_plant_state(rec, data, install, capsys, tmp_path):
