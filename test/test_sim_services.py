@@ -93,6 +93,14 @@ def test_pause_then_reset_restarts_the_run_at_period_zero(tmp_path):
     # after the reset the run went on to period n-1 (the recorder can lose its oldest
     # messages if it stalls for more than its 1000-message history under load)
     assert k.max() == n - 1 and len(np.unique(k)) >= 0.95 * n
+    # the recording keeps the run before the reset apart from the run after it (the reset
+    # came inside the first 1 s segment, whose window used to merge the two by time), and
+    # the analysis takes the last run
+    from bbh_tools.scenario_analysis import last_run
+    assert np.count_nonzero(np.diff(k) < 0) == 1, k[np.flatnonzero(np.diff(k) < 0)]
+    run, runs = last_run(data['/bbh/daq/sample'])
+    ks = [m.period_index for _, m in run]
+    assert runs == 2 and ks[0] == 0 and ks[-1] == n - 1 and ks == sorted(ks)
     # every recorded period 0 (start, handshake repeats, after the reset) is the initial state
     truth0 = [m for _, m in data['/bbh/sim/plant_state'] if m.period_index == 0]
     from bbh_core.params import load_robot
