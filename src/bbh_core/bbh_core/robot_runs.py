@@ -47,12 +47,14 @@ def square(offset_m: float, amplitude_m: float, frequency_hz: float, start_s: fl
 
 def run_position_control(robot: RobotParams, demands, duration_s: float, kp_per_m: float,
                          ki_per_s_m: float, dither_fraction: float = 0.0,
-                         dither_hz: float = 120.0, plant=None) -> RobotTrace:
+                         dither_hz: float = 120.0, plant=None,
+                         dither_phase_rad: float = 0.0) -> RobotTrace:
     """PI position loop on every actuator tracking ``demands`` (one per actuator) [m].
 
     ``dither_fraction`` adds a sinusoid of that fraction of the full valve
     drive (10 V) at ``dither_hz`` to the motor-controller input (§4.3.1:
-    10% at 120 Hz).  ``plant`` may be passed to continue a run.
+    10% at 120 Hz), starting at phase ``dither_phase_rad`` [rad] at the start
+    of the run.  ``plant`` may be passed to continue a run.
     """
     plant = plant if plant is not None else make_plant(robot)
     dt = robot.control_period_s
@@ -75,7 +77,7 @@ def run_position_control(robot: RobotParams, demands, duration_s: float, kp_per_
         volts = drive * volts_per_drive
         if dither_fraction:
             volts = volts + dither_fraction * volts_per_drive * math.sin(
-                2.0 * math.pi * dither_hz * (plant.time_s - t0))
+                2.0 * math.pi * dither_hz * (plant.time_s - t0) + dither_phase_rad)
         t[k] = plant.time_s
         log['d'][k] = ctrl.last_demand_m
         log['y'][k] = snap.piston_position_m

@@ -205,28 +205,37 @@ def test_dither_reduces_the_valve_hysteresis_tracking_error(bbh2, bbh2_standing)
     """§4.3.1, Figs 4.9/4.10: 2 mm square-wave tracking, standing, PI gains of §3.3.1.
 
     Without dither the 0.2 A backlash (Fig 3.16) and the integral action give the
-    stick-and-jump hunting of Fig 4.9.  Measured mean |error| in the settled part of each
-    half period: 0.289 mm without dither, 0.275 mm with 10% dither, 0.024 mm with 15%
-    (2026-12-17; an earlier revision gave 0.28 / 0.29 mm, so the 10% figure is not asserted).
-    The thesis' 10% (1 V, 0.1 A) is the backlash half-width u_w / 2, so its 0.2 A peak to
-    peak only just fills the 0.2 A dead band and hardly moves the spool; a slightly larger
-    dither does.  (The valve datasheet's hysteresis, Table 3.2, is < 0.12 A, against which
-    10% would work; the model keeps Table 3.11's u_w = 0.2 A.)
+    stick-and-jump hunting of Fig 4.9.  Error: mean |demand - piston| of both legs in
+    the settled part (last 60 %) of each half period, 2.5-12.5 s.  Measured (2026-12-17):
+    0.288 mm without dither; with 10 % at 120 Hz 0.214-0.299 mm over 8 dither phases,
+    mean 0.257 mm (-11 %); 0.024 mm with 15 %.
+    The thesis' 10 % (1 V, 0.1 A) is exactly the backlash half-width u_w / 2, where the
+    dithered backlash changes character (below it a narrower dead band remains, above it
+    the spool is shaken), so the 10 % figure depends on the dither phase and on u_w: with
+    u_w = 0.18, 0.19, 0.21, 0.22 A instead of 0.2 A the same run gives -65, -3, -81 and
+    -77 % (README "Integration scheme").  Hence the mean over the dither phase, a phase
+    the robot does not choose either.
     """
     demands = [rr.square(0.0, 0.002, 0.5, 0.5)] * 2 + [rr.constant(0.0)]
-    errors = {}
-    for dither in (0.0, 0.10, 0.15):
+
+    def steady_error_m(dither, phase_rad=0.0):
         plant = copy.deepcopy(bbh2_standing)
-        tr = rr.run_position_control(bbh2, demands, 6.5, 200.0, 200.0, dither_fraction=dither,
-                                     plant=plant)
+        tr = rr.run_position_control(bbh2, demands, 12.5, 200.0, 200.0, dither_fraction=dither,
+                                     plant=plant, dither_phase_rad=phase_rad)
         t = tr.time_s - tr.time_s[0]
-        e = tr.demand_m[:, 0] - tr.piston_position_m[:, 0]
+        e = tr.demand_m[:, :2] - tr.piston_position_m[:, :2]
         phase = ((t - 0.5) % 1.0) / 1.0                   # position in each half period
         steady = (t > 2.5) & (phase > 0.4)
-        errors[dither] = np.abs(e[steady]).mean()
-    print('steady tracking error [mm]:', {k: round(1e3 * v, 3) for k, v in errors.items()})
-    assert errors[0.0] > 0.5 * 0.1 / 200.0           # stick-and-jump inside the u_w/2 / K_p band
-    assert errors[0.15] < 0.3 * errors[0.0]
+        return float(np.abs(e[steady]).mean())
+
+    plain = steady_error_m(0.0)
+    ten = np.array([steady_error_m(0.10, k * math.pi / 4.0) for k in range(8)])
+    fifteen = steady_error_m(0.15)
+    print(f'steady tracking error [mm]: no dither {1e3 * plain:.3f}, 10 % over 8 phases '
+          f'{np.round(1e3 * ten, 3)} (mean {1e3 * ten.mean():.3f}), 15 % {1e3 * fifteen:.3f}')
+    assert plain > 0.5 * 0.1 / 200.0                  # stick-and-jump inside the u_w/2 / K_p band
+    assert ten.mean() < 0.95 * plain                  # Fig 4.10: the 10 % dither reduces it
+    assert fifteen < 0.3 * plain
 
 
 def test_halving_the_step_changes_a_hopping_trajectory_less_than_half_a_percent(bbh2,
