@@ -205,37 +205,42 @@ def test_dither_reduces_the_valve_hysteresis_tracking_error(bbh2, bbh2_standing)
     """§4.3.1, Figs 4.9/4.10: 2 mm square-wave tracking, standing, PI gains of §3.3.1.
 
     Without dither the 0.2 A backlash (Fig 3.16) and the integral action give the
-    stick-and-jump hunting of Fig 4.9.  Error: mean |demand - piston| of both legs in
-    the settled part (last 60 %) of each half period, 2.5-12.5 s.  Measured (2026-12-17):
-    0.288 mm without dither; with 10 % at 120 Hz 0.214-0.299 mm over 8 dither phases,
-    mean 0.257 mm (-11 %); 0.024 mm with 15 %.
-    The thesis' 10 % (1 V, 0.1 A) is exactly the backlash half-width u_w / 2, where the
-    dithered backlash changes character (below it a narrower dead band remains, above it
-    the spool is shaken), so the 10 % figure depends on the dither phase and on u_w: with
-    u_w = 0.18, 0.19, 0.21, 0.22 A instead of 0.2 A the same run gives -65, -3, -81 and
-    -77 % (README "Integration scheme").  Hence the mean over the dither phase, a phase
-    the robot does not choose either.
+    stick-and-jump hunting of Fig 4.9.  bbh_core.analysis.tracking separates the
+    tracking error (the error averaged over the 25-period repetition of the 120 Hz
+    dither sampled at 1 kHz) from the dither's ripple, over the settled 60 % of each
+    level, both legs, 2.5-12.5 s.  Measured (2026-12-17): without dither 0.295 mm,
+    ripple 0.12 mm RMS; 10 % at 120 Hz 0.043-0.048 mm over 8 dither phases (-84 %),
+    ripple 0.30-0.36 mm; 15 % 0.028 mm, ripple 0.12 mm.  The plain mean |error| mixes the two and moves
+    with the dither phase (0.214-0.299 mm against 0.288 mm): 10 % is exactly the
+    backlash half-width u_w / 2, where the spool is shaken through the band by the
+    sampled dither's uneven peaks (README "Integration scheme").
     """
+    from bbh_core.analysis.tracking import analyse_tracking, dither_pattern_periods
     demands = [rr.square(0.0, 0.002, 0.5, 0.5)] * 2 + [rr.constant(0.0)]
+    n_avg = dither_pattern_periods(120.0, bbh2.control_period_s)
 
-    def steady_error_m(dither, phase_rad=0.0):
+    def metrics(dither, phase_rad=0.0):
         plant = copy.deepcopy(bbh2_standing)
         tr = rr.run_position_control(bbh2, demands, 12.5, 200.0, 200.0, dither_fraction=dither,
                                      plant=plant, dither_phase_rad=phase_rad)
         t = tr.time_s - tr.time_s[0]
-        e = tr.demand_m[:, :2] - tr.piston_position_m[:, :2]
-        phase = ((t - 0.5) % 1.0) / 1.0                   # position in each half period
-        steady = (t > 2.5) & (phase > 0.4)
-        return float(np.abs(e[steady]).mean())
+        legs = [analyse_tracking(t, tr.demand_m[:, i], tr.piston_position_m[:, i], 2.5, n_avg)
+                for i in range(2)]
+        return (np.mean([m.tracking_error_m for m in legs]),
+                np.mean([m.ripple_rms_m for m in legs]))
 
-    plain = steady_error_m(0.0)
-    ten = np.array([steady_error_m(0.10, k * math.pi / 4.0) for k in range(8)])
-    fifteen = steady_error_m(0.15)
-    print(f'steady tracking error [mm]: no dither {1e3 * plain:.3f}, 10 % over 8 phases '
-          f'{np.round(1e3 * ten, 3)} (mean {1e3 * ten.mean():.3f}), 15 % {1e3 * fifteen:.3f}')
-    assert plain > 0.5 * 0.1 / 200.0                  # stick-and-jump inside the u_w/2 / K_p band
-    assert ten.mean() < 0.95 * plain                  # Fig 4.10: the 10 % dither reduces it
-    assert fifteen < 0.3 * plain
+    plain, plain_ripple = metrics(0.0)
+    ten = np.array([metrics(0.10, k * math.pi / 4.0) for k in range(8)])
+    fifteen, fifteen_ripple = metrics(0.15)
+    print(f'tracking error / ripple [mm]: no dither {1e3 * plain:.3f} / {1e3 * plain_ripple:.3f}; '
+          f'10 % over 8 phases {np.round(1e3 * ten[:, 0], 3)} / {np.round(1e3 * ten[:, 1], 3)}; '
+          f'15 % {1e3 * fifteen:.3f} / {1e3 * fifteen_ripple:.3f}')
+    band_m = 0.5 * bbh2.actuators[0].valve.backlash_width_a \
+        / bbh2.actuators[0].valve.rated_current_a / 200.0   # u_w/2 as a position error at K_p
+    assert band_m > plain > 0.5 * band_m                  # Fig 4.9: stick-and-jump inside the band
+    assert np.all(ten[:, 0] < 0.5 * plain)                # Fig 4.10: the 10 % dither, at any phase
+    assert np.all(ten[:, 1] > plain_ripple)               # ... visibly shakes the spool
+    assert fifteen < 0.5 * plain
 
 
 def test_halving_the_step_changes_a_hopping_trajectory_less_than_half_a_percent(bbh2,

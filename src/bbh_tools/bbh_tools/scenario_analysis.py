@@ -248,3 +248,100 @@ def landing_metrics(bag: pathlib.Path, body_com_m) -> dict[str, Any]:
             'pitch_rms_error_rad': _finite(float(np.sqrt(np.mean(
                 (arr['pitch_est_rad'] - arr['pitch_true_rad']) ** 2))))}
 
+
+
+# --------------------------------------------------------------------------- square-wave tracking
+
+TOPIC_HW_STATE = '/bbh/hw/state'
+TOPIC_REFERENCE = '/bbh/control/reference'
+AVERAGE_POSITION = 'average_position'
+
+
+@dataclass
+class TrackingSeries:
+    """Per-period arrays of one recording: ``time_s`` (n,), ``demand_m`` (n,) (the
+    controller's reference) and ``position_m`` (n,) (its output: the mean of the
+    ``joints`` positions in HwState, the average position y_a of §4.3.1 for the legs)."""
+
+    time_s: np.ndarray
+    demand_m: np.ndarray
+    position_m: np.ndarray
+    joints: tuple[str, ...]
+    runs: int = 1
+
+
+def tracking_series(bag: pathlib.Path, joints) -> TrackingSeries:
+    """Demand and measured output of a recording's last run, joined on the period stamp.
+
+    The reference is one ``average_position`` (the modal controller) or one demand per
+    actuator (then the first of ``joints`` is used).
+
+    :raises ValueError: naming what is missing (topics, joints, overlapping periods).
+    """
+    from .bag import read_recording
+    joints = tuple(joints)
+    data = read_recording(bag, topics=[TOPIC_HW_STATE, TOPIC_REFERENCE])
+    refs, runs = last_run(data[TOPIC_REFERENCE])
+    states, _ = last_run(data[TOPIC_HW_STATE])
+    if not refs or not states:
+        raise ValueError(f'{bag}: needs {TOPIC_REFERENCE} and {TOPIC_HW_STATE} messages, got '
+                         f'{len(refs)} and {len(states)}')
+    names = list(states[-1][1].joints.name)
+    missing = [j for j in joints if j not in names]
+    if missing or not joints:
+        raise ValueError(f'{bag}: output joints {list(joints)} not all in HwState joints {names}')
+    idx = [names.index(j) for j in joints]
+    position = {_stamp_ns(m): float(np.mean([m.joints.position[i] for i in idx]))
+                for _, m in states}
+    demand = {}
+    for _, m in refs:
+        if list(m.name) == [AVERAGE_POSITION]:
+            demand[_stamp_ns(m)] = float(m.position[0])
+        elif joints[0] in m.name:
+            demand[_stamp_ns(m)] = float(m.position[list(m.name).index(joints[0])])
+        else:
+            raise ValueError(f'{bag}: reference names {list(m.name)} hold neither '
+                             f'{AVERAGE_POSITION!r} nor {joints[0]!r}')
+    stamps = sorted(set(position) & set(demand))
+    if len(stamps) < 2:
+        raise ValueError(f'{bag}: fewer than 2 periods carry both a reference and a state')
+    return TrackingSeries(np.array(stamps, dtype=float) * 1e-9,
+                          np.array([demand[s] for s in stamps]),
+                          np.array([position[s] for s in stamps]), joints, runs)
+
+
+def tracking_metrics(series: TrackingSeries, start_s: float, averaging_samples: int
+                     ) -> dict[str, Any]:
+    """:func:`bbh_core.analysis.tracking.analyse_tracking` of a series, as a JSON-ready dict
+    (``runs`` and ``periods`` added)."""
+    from bbh_core.analysis.tracking import analyse_tracking
+    m = analyse_tracking(series.time_s, series.demand_m, series.position_m, start_s,
+                         averaging_samples)
+    return {**m.to_dict(), 'output_joints': list(series.joints), 'runs': series.runs,
+            'periods': int(series.time_s.shape[0])}
+
+
+def plot_tracking(runs: list[tuple[str, TrackingSeries]], path: pathlib.Path, title: str,
+                  window_s: tuple[float, float] | None = None) -> None:
+    """Figs 4.9/4.10 style: demand and measured output [mm] against time, one panel per run."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(len(runs), 1, figsize=(8, 1.9 * len(runs) + 0.8), sharex=True,
+                             squeeze=False)
+    for ax, (label, s) in zip(axes[:, 0], runs):
+        keep = np.ones_like(s.time_s, dtype=bool) if window_s is None else \
+            (s.time_s >= window_s[0]) & (s.time_s <= window_s[1])
+        ax.plot(s.time_s[keep], 1e3 * s.demand_m[keep], 'k--', lw=0.8, label='demand')
+        ax.plot(s.time_s[keep], 1e3 * s.position_m[keep], lw=0.7,
+                label=f'mean of {", ".join(s.joints)}')
+        ax.set_ylabel('position [mm]')
+        ax.set_title(label, fontsize=9, loc='left')
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=7, loc='upper right', ncol=2)
+    axes[-1, 0].set_xlabel('time [s]')
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

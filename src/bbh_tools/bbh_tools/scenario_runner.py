@@ -3,8 +3,8 @@
 Scenarios are the files ``config/scenarios/<name>.yaml`` (format in
 :mod:`bbh_tools.scenarios`).  A scenario runs the ROS node graph as separate
 processes, once per sweep value, each recorded as rosbag2.  ``--in-process``
-steps the same core objects without ROS instead (hopping and lift-off
-threshold scenarios: :class:`bbh_core.hopper_loop.HopperLoop`), a fast sweep
+steps the same core objects without ROS instead (hopping, lift-off
+threshold and tracking scenarios: :class:`bbh_core.hopper_loop.HopperLoop`), a fast sweep
 with the same analysis and no recording.  Output goes to ``runs/<name>-<UTC time>/``: per
 run a ``bag/`` (with the params used) and ``logs/``, the plot, and
 ``metrics.json``.  ``--json`` prints the metrics as one JSON object on stdout;
@@ -152,6 +152,91 @@ def run_landing_graph(sc: scenarios.Scenario, run_dir: pathlib.Path, domain: int
             'max_velocity_error_m_s': max(errors) if errors else None}
 
 
+def tracking_setup(sc: scenarios.Scenario, value: Any = None) -> tuple[tuple[str, ...], int]:
+    """(output joints, averaging periods) of a tracking run: the modal controller's legs, and
+    the repetition of its dither frequency at the control period (the same at every sweep
+    point, with or without dither; :mod:`bbh_core.analysis.tracking`)."""
+    from bbh_core.analysis.tracking import dither_pattern_periods
+    from bbh_core.params import RobotParams, is_robot_key
+    ctrl = sc.node_values('bbh_controller', value)
+    if ctrl.get('controller') != 'modal':
+        raise scenarios.ScenarioError(f'{sc.name}: analysis tracking needs bbh_controller '
+                                      f'controller modal (its average position), got '
+                                      f'{ctrl.get("controller")!r}')
+    robot = RobotParams.from_values({k: v for k, v in sc.node_values('bbh_sim', value).items()
+                                     if is_robot_key(k)})
+    return (tuple(ctrl['modal.leg_actuators']),
+            dither_pattern_periods(float(ctrl['modal.dither_frequency_hz']),
+                                   robot.control_period_s))
+
+
+def tracking_series_in_process(sc: scenarios.Scenario, value: Any = None,
+                               duration_s: float | None = None):
+    """The :class:`~bbh_tools.scenario_analysis.TrackingSeries` of ``sc`` at ``value``
+    from the same core objects stepped without ROS (what the graph's HwState and
+    reference carry: the hw's measured positions and the controller's demand), over
+    ``duration_s`` of sim time (default the scenario's)."""
+    import numpy as np
+    from .scenario_analysis import TrackingSeries
+    joints, _ = tracking_setup(sc, value)
+    loop = in_process_loop(sc, value)
+    idx = [loop.hw.names.index(j) for j in joints]
+    n = int(round((sc.duration_s if duration_s is None else duration_s) / loop.dt_s))
+    t, demand, position = np.zeros(n), np.zeros(n), np.zeros(n)
+    for k in range(n):
+        loop.step()
+        t[k] = k * loop.dt_s
+        demand[k] = loop.switcher.active.last_demand_m
+        position[k] = np.mean(loop.hw.measured.piston_position_m[idx])
+    return TrackingSeries(t, demand, position, joints)
+
+
+def run_tracking(sc: scenarios.Scenario, run_dir: pathlib.Path, domain: int, storage: str,
+                 in_process: bool = False) -> dict:
+    """Each sweep point through the graph (or in-process): tracking error and dither ripple."""
+    from .scenario_analysis import plot_tracking, tracking_metrics, tracking_series
+    runs, series = [], []
+    for value in sc.points():
+        label = _label(sc, value)
+        joints, n_avg = tracking_setup(sc, value)
+        run = {'value': value, 'label': label}
+        if in_process:
+            _say(f'{sc.name} {label}: {sc.duration_s:g} s of sim time in-process')
+            s = tracking_series_in_process(sc, value)
+        else:
+            _say(f'{sc.name} {label}: {sc.duration_s:g} s of sim time through the ROS graph '
+                 f'(domain {domain})')
+            bag = run_graph_point(sc, value, run_dir / label, domain, storage)
+            run['bag'] = str(bag)
+            s = tracking_series(bag, joints)
+        run.update(tracking_metrics(s, sc.analysis_start_s, n_avg))
+        runs.append(run)
+        series.append((label, s))
+    plot = run_dir / f'{sc.name}.png'
+    plot_tracking(series, plot, sc.description, window_s=(sc.analysis_start_s, sc.duration_s))
+    return {'scenario': sc.name, 'description': sc.description,
+            'runner': 'in_process' if in_process else 'graph', 'analysis': 'tracking',
+            'run_dir': str(run_dir), 'sweep_parameter': sc.sweep_parameter,
+            'analysis_start_s': sc.analysis_start_s, 'runs': runs, 'plot': str(plot)}
+
+
+def tracking_summary(out: dict) -> str:
+    """Readable summary of a tracking scenario's metrics."""
+    lines = [f'{out["scenario"]}: {out["description"]}',
+             f'  {"run":<26} {"tracking [mm]":>13} {"ripple rms [mm]":>15} '
+             f'{"plain |e| [mm]":>14} {"levels":>6}']
+    for r in out['runs']:
+        lines.append(f'  {r["label"]:<26} {_fmt(r["tracking_error_m"], 1e3, 3):>13} '
+                     f'{_fmt(r["ripple_rms_m"], 1e3, 3):>15} {_fmt(r["raw_error_m"], 1e3, 3):>14} '
+                     f'{r["levels"]:>6}')
+    first = out['runs'][0]
+    lines.append(f'  output: mean of {", ".join(first["output_joints"])}; tracking error averaged '
+                 f'over {first["averaging_samples"]} periods (the sampled dither\'s repetition), '
+                 f'settled 60 % of each level from t >= {out["analysis_start_s"]:g} s')
+    lines.append(f'  plot: {out["plot"]}')
+    return '\n'.join(lines)
+
+
 # --------------------------------------------------------------------------- in-process runs
 
 def in_process_loop(sc: scenarios.Scenario, value: Any = None, robot_changes=None,
@@ -279,6 +364,8 @@ def summary(out: dict) -> str:
     """Readable summary of a hopping scenario's metrics."""
     if out.get('analysis') == 'landing':
         return landing_summary(out)
+    if out.get('analysis') == 'tracking':
+        return tracking_summary(out)
     lines = [f'{out["scenario"]}: {out["description"]}']
     param = out.get('sweep_parameter') or '-'
     lines.append(f'  {"run":<22} {"hop f [Hz]":>10} {"l_s amp [mm]":>12} {"lift-off":>9} '
@@ -316,7 +403,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
     parser.add_argument('--out', type=pathlib.Path, help='run directory (default runs/...)')
     parser.add_argument('--in-process', action='store_true',
-                        help='hopping and lift-off threshold scenarios: step the same core '
+                        help='hopping, lift-off threshold and tracking scenarios: step the same core '
                              'objects without ROS (HopperLoop; a fast sweep, no recording)')
     parser.add_argument('--workers', type=int, default=2, help='processes for in-process sweeps')
     args = parser.parse_args(argv)
@@ -344,6 +431,9 @@ def main(argv: list[str] | None = None) -> int:
             return analyse_cli.main(cli + (['--json'] if args.json else []))
         if sc.analysis == 'landing':
             out = run_landing_graph(sc, run_dir, domain, args.storage)
+        elif sc.analysis == 'tracking':
+            out = run_tracking(sc, run_dir, domain, args.storage,
+                               in_process=args.in_process or sc.runner == 'in_process')
         else:
             out = run_hopping(sc, run_dir, domain, args.storage,
                               in_process=args.in_process or sc.runner == 'in_process',
@@ -351,6 +441,9 @@ def main(argv: list[str] | None = None) -> int:
     except GraphError as exc:
         _say(f'error: {exc}')
         return 1
+    except scenarios.ScenarioError as exc:
+        _say(f'error: {exc}')
+        return 2
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / 'metrics.json').write_text(json.dumps(out, indent=1))
     print(summary(out), file=sys.stderr, flush=True)

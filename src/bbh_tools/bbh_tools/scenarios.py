@@ -7,7 +7,7 @@ A scenario file is YAML with two sections::
       params: [config/bbh2.yaml, ...]      # ROS params files, in order (repo-relative)
       runner: graph                         # graph (separate processes) | in_process (as --in-process)
       graph: estimator_chain                # node set, see GRAPHS
-      analysis: hopping                     # bench | hopping | landing | lift_off_threshold
+      analysis: hopping                     # bench | hopping | landing | lift_off_threshold | tracking
       analysis_start_s: 3.0                 # sim time the metrics start at [s]
       sweep:                                # optional: one run per value
         parameter: bbh_controller.self_excited.saturation_limit
@@ -53,9 +53,9 @@ GRAPHS = {
                          '/bbh/sim/body_truth=1')),
 }
 RUNNERS = ('graph', 'in_process')
-ANALYSES = ('bench', 'hopping', 'landing', 'lift_off_threshold')
+ANALYSES = ('bench', 'hopping', 'landing', 'lift_off_threshold', 'tracking')
 #: Analyses the in-process runner (HopperLoop of the estimator_chain graph) can feed.
-IN_PROCESS_ANALYSES = ('hopping', 'lift_off_threshold')
+IN_PROCESS_ANALYSES = ('hopping', 'lift_off_threshold', 'tracking')
 
 
 class ScenarioError(ValueError):
