@@ -32,7 +32,8 @@ def square(tmp_path_factory):
         run_dir = tmp_path_factory.mktemp(f'square_{v:g}')
         bag = run_graph_point(sc, v, run_dir, DOMAIN_SQUARE, install=INSTALL)
         s = tracking_series(bag, joints)
-        out[v] = {'series': s, 'metrics': tracking_metrics(s, sc.analysis_start_s, n_avg),
+        out[v] = {'bag': bag, 'series': s,
+                  'metrics': tracking_metrics(s, sc.analysis_start_s, n_avg),
                   'log': (run_dir / 'logs' / 'sim.log').read_text()}
     return sc, out
 
@@ -73,3 +74,18 @@ def test_graph_and_in_process_agree(square):
     np.testing.assert_allclose(g.time_s[:n], s.time_s, atol=1e-9)
     np.testing.assert_allclose(g.demand_m[:n], s.demand_m, atol=0.0)
     np.testing.assert_allclose(g.position_m[:n], s.position_m, atol=1e-12)
+
+
+def test_analyse_replays_the_recording(square, capsys):
+    """``./bbh analyse BAG --kind tracking`` finds the legs and the dither in the recorded
+    params and gives the scenario's figures again."""
+    import json
+    from bbh_tools.analyse_cli import main
+    sc, runs = square
+    run = runs[0.1]
+    assert main([str(run['bag']), '--kind', 'tracking', '--start-s', str(sc.analysis_start_s),
+                 '--json', '--no-plot']) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out['dither_amplitude'] == 0.1
+    for key in ('tracking_error_m', 'ripple_rms_m', 'raw_error_m', 'levels'):
+        assert out[key] == run['metrics'][key], key

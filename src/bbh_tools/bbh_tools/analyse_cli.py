@@ -3,7 +3,7 @@
 Usage::
 
     analyse BAG_OR_RECORDING [--json] [--plot OUT.png | --no-plot]
-            [--kind auto|bench|hopping] [--start-s T]
+            [--kind auto|bench|hopping|tracking] [--start-s T]
             [--source measured|truth] [--piston-area-m2 A]
 
 ``--kind auto`` (default) picks ``hopping`` when the recording holds the
@@ -19,6 +19,14 @@ simulator's ``/bbh/sim/body_truth`` is recorded, from its spring extension,
 with the estimator scored against it (l_s RMS error, touchdown and lift-off
 timing, false and missed events, apex height, forward velocity at
 touchdown); the plot is l_s against time (Fig 5.16 style).
+
+**tracking** (BBH2 square-wave tracking, thesis §4.3.1, Figs 4.9-4.12; scenario
+``bbh2_square_wave``): from ``--start-s`` on, the tracking error of the modal
+controller's average leg position (averaged over the repetition of the sampled
+dither) and the dither's ripple, over the settled part of each demand level
+(:mod:`bbh_core.analysis.tracking`).  The legs, the dither frequency and the
+control period come from the params files recorded with the bag
+(``params_files.txt`` gives their order); the plot is demand and average position.
 
 **bench** (BBH1 bench, thesis §3.3, Figs 3.19-3.24):
 
@@ -51,6 +59,7 @@ import numpy as np
 
 from bbh_core.analysis import bench
 from bbh_core.params import ParamsError, ParamsFileError, RobotParams, load_robot
+from bbh_tools.graph import PARAMS_ORDER_FILE_NAME
 
 REFERENCE_TOPIC = '/bbh/control/reference'
 HOPPER_TOPIC = '/bbh/estimation/hopper_state'
@@ -60,6 +69,7 @@ STATE_TOPIC = '/bbh/hw/state'
 TRUTH_TOPIC = '/bbh/sim/plant_state'
 PARAMS_FILE_NAME = 'params.yaml'
 PLOT_FILE_NAME = 'bench.png'
+TRACKING_PLOT_FILE_NAME = 'tracking.png'
 
 
 class AnalyseError(Exception):
@@ -146,6 +156,21 @@ def _find_params(path: pathlib.Path) -> pathlib.Path | None:
     return None
 
 
+def _node_values(params_path: pathlib.Path, node: str) -> dict[str, Any]:
+    """Flat parameters ``node`` received from the params files recorded beside ``params_path``,
+    merged in the order ``params_files.txt`` lists them (only ``params.yaml`` without it)."""
+    from bbh_core.params import node_params
+    order = params_path.parent / PARAMS_ORDER_FILE_NAME
+    names = order.read_text().split() if order.is_file() else [params_path.name]
+    out: dict[str, Any] = {}
+    for name in names:
+        f = params_path.parent / name
+        if not f.is_file():
+            raise AnalyseError(f'{order} lists {name!r}, which is not in {str(f.parent)!r}')
+        out.update(node_params(f, node))
+    return out
+
+
 def _theory(robot: RobotParams) -> dict[str, float] | None:
     """Paper 1 eqs 12-16 for the run's first actuator, with the thesis K_p = 200 1/m."""
     act = robot.actuators[0]
@@ -186,11 +211,13 @@ def _parser() -> argparse.ArgumentParser:
                     'bench (tracking error, friction stalls F_c ~ dP A_p and the error-time '
                     'integral; thesis sec 3.3, Paper 1 eq 16).')
     p.add_argument('recording', help='bag directory/file, or the recording directory holding it')
-    p.add_argument('--kind', choices=('auto', 'bench', 'hopping'), default='auto',
-                   help=f'auto (default): hopping if {HOPPER_TOPIC} is recorded, else bench')
+    p.add_argument('--kind', choices=('auto', 'bench', 'hopping', 'tracking'), default='auto',
+                   help=f'auto (default): hopping if {HOPPER_TOPIC} is recorded, else bench; '
+                        'tracking: square-wave tracking of the modal average leg position')
     p.add_argument('--start-s', type=float, default=0.0,
-                   help='hopping: metrics from this sim time on [s] (default 0; the scenarios '
-                        'use their analysis_start_s, e.g. 8 s for bbh2_self_excited)')
+                   help='hopping, tracking: metrics from this sim time on [s] (default 0; the '
+                        'scenarios use their analysis_start_s, e.g. 8 s for bbh2_self_excited, '
+                        '4 s for bbh2_square_wave)')
     p.add_argument('--json', action='store_true', help='print one JSON object instead of text')
     plot = p.add_mutually_exclusive_group()
     plot.add_argument('--plot', metavar='OUT.png', help='plot path (default: '
@@ -333,6 +360,66 @@ def _run_hopping(args: argparse.Namespace, path: pathlib.Path,
     return 0
 
 
+def _run_tracking(args: argparse.Namespace, path: pathlib.Path,
+                  recording_dir: pathlib.Path) -> int:
+    """Square-wave tracking metrics of one recording (module docstring)."""
+    from bbh_core.analysis.tracking import dither_pattern_periods
+    from bbh_tools.scenario_analysis import plot_tracking, tracking_metrics, tracking_series
+    if not math.isfinite(args.start_s) or args.start_s < 0.0:
+        raise AnalyseError(f'--start-s must be finite and >= 0, got {args.start_s}')
+    params_path = _find_params(path)
+    if params_path is None:
+        raise AnalyseError(f'no {PARAMS_FILE_NAME} in {str(recording_dir)!r} or its parent: '
+                           'the tracking analysis takes the legs and the dither from it')
+    ctrl = _node_values(params_path, 'bbh_controller')
+    if ctrl.get('controller') != 'modal':
+        raise AnalyseError(f'{params_path}: --kind tracking analyses the modal controller\'s '
+                           f'average leg position; the controller was {ctrl.get("controller")!r}')
+    try:
+        robot = load_robot(params_path)
+    except (ParamsError, ParamsFileError) as exc:
+        raise AnalyseError(f'{params_path}: {exc}') from None
+    joints = tuple(ctrl['modal.leg_actuators'])
+    n_avg = dither_pattern_periods(float(ctrl['modal.dither_frequency_hz']),
+                                   robot.control_period_s)
+    bag = _bag_module()
+    try:
+        series = tracking_series(path, joints)
+    except bag.BagError as exc:
+        raise AnalyseError(f'cannot read {str(path)!r}: {exc}') from None
+    metrics = tracking_metrics(series, args.start_s, n_avg)
+    plot_path = None
+    if not args.no_plot:
+        plot_path = pathlib.Path(args.plot) if args.plot else \
+            recording_dir / TRACKING_PLOT_FILE_NAME
+        try:
+            plot_tracking([(path.name, series)], plot_path, f'{path}: square-wave tracking',
+                          window_s=(args.start_s, float(series.time_s[-1])))
+        except OSError as exc:
+            raise AnalyseError(f'cannot write plot {str(plot_path)!r}: {exc}') from None
+    out = {'kind': 'tracking', 'bag': str(path), 'start_s': args.start_s,
+           'end_s': float(series.time_s[-1]),
+           'dither_amplitude': ctrl.get('modal.dither_amplitude'), **metrics,
+           'plot': str(plot_path) if plot_path is not None else None}
+    if args.json:
+        print(json.dumps(out, indent=2, allow_nan=False))
+        return 0
+    lines = [f'recording: {path}']
+    if series.runs > 1:
+        lines.append(f'runs: {series.runs} (simulator resets): analysing the last')
+    lines += [f'output: mean of {", ".join(joints)} against the modal average-position demand, '
+              f'dither {out["dither_amplitude"]} of the valve drive',
+              f'tracking error: {1e3 * metrics["tracking_error_m"]:.3f} mm (averaged over '
+              f'{n_avg} periods, settled 60 % of {metrics["levels"]} levels from '
+              f'{args.start_s:g} s)',
+              f'dither ripple: {1e3 * metrics["ripple_rms_m"]:.3f} mm RMS; plain mean |error| '
+              f'{1e3 * metrics["raw_error_m"]:.3f} mm']
+    if plot_path is not None:
+        lines.append(f'plot: {plot_path}')
+    print('\n'.join(lines))
+    return 0
+
+
 def _run(args: argparse.Namespace) -> int:
     path = pathlib.Path(args.recording)
     if not path.exists():
@@ -345,6 +432,8 @@ def _run(args: argparse.Namespace) -> int:
         kind = 'hopping' if _has_topic(bag, path, HOPPER_TOPIC) else 'bench'
     if kind == 'hopping':
         return _run_hopping(args, path, recording_dir)
+    if kind == 'tracking':
+        return _run_tracking(args, path, recording_dir)
     state_topic = STATE_TOPIC if args.source == 'measured' else TRUTH_TOPIC
     try:
         data = bag.read_recording(str(path), topics=[REFERENCE_TOPIC, state_topic],

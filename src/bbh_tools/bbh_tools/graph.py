@@ -27,6 +27,9 @@ EXECUTABLES = {
 }
 
 #: Topics the recorder stores for a bench run: (topic, type).
+#: in a recording: the copied params files, one per line, in the order the nodes read them
+PARAMS_ORDER_FILE_NAME = 'params_files.txt'
+
 BENCH_TOPICS = (
     ('/clock', 'rosgraph_msgs/msg/Clock'),
     ('/bbh/daq/sample', 'bbh_msgs/msg/DaqSample'),
@@ -262,7 +265,8 @@ def run_graph(install_dir: pathlib.Path, params_files: list[pathlib.Path],
     text, written to ``run_dir/overlay.yaml``).  The recorder (if in ``nodes``)
     stores ``topics`` ((topic, type) pairs) in ``run_dir/bag``; the simulator
     waits for the ``wait_for`` subscriber counts (``"/topic=count"``).  The
-    params files are copied into the recording, the first as ``params.yaml``.
+    params files are copied into the recording, the first as ``params.yaml``, and
+    ``params_files.txt`` lists the copies in the order the nodes read them.
     ``env_extra`` and ``probe`` as for :func:`run_bench_graph`.
     :returns: the recording directory.
     :raises GraphError: when a node is missing, the simulator fails or another node fails.
@@ -302,8 +306,11 @@ def run_graph(install_dir: pathlib.Path, params_files: list[pathlib.Path],
         time.sleep(RECORDER_DRAIN_S)     # the recorder may lag; let it take what is in flight
         codes = graph.stop()
     bag_dir.mkdir(parents=True, exist_ok=True)
+    copied = []
     for f in files:
-        shutil.copy(f, bag_dir / ('params.yaml' if f == files[0] else f.name))
+        copied.append('params.yaml' if f == files[0] else f.name)
+        shutil.copy(f, bag_dir / copied[-1])
+    (bag_dir / PARAMS_ORDER_FILE_NAME).write_text('\n'.join(copied) + '\n')
     if code != 0:
         raise GraphError(f'simulator exited with {code}:\n{graph.log("sim")[-3000:]}')
     bad = {r: c for r, c in codes.items()

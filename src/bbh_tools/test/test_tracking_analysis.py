@@ -91,3 +91,56 @@ def test_tracking_needs_the_modal_controller(tmp_path):
     sc = scenarios.load(tmp_path, 'sq')
     with pytest.raises(scenarios.ScenarioError, match="controller modal.*'self_excited'"):
         tracking_setup(sc)
+
+
+def _recording_dir(tmp_path, controller='modal', order=None):
+    """A recording directory as bbh_tools.graph writes it: the params files and their order."""
+    d = tmp_path / 'bag'
+    d.mkdir()
+    (d / 'params.yaml').write_text((REPO / 'config' / 'bbh2.yaml').read_text())
+    (d / 'controllers_bbh2.yaml').write_text(
+        (REPO / 'config' / 'controllers_bbh2.yaml').read_text())
+    (d / 'overlay.yaml').write_text(
+        f'bbh_controller:\n  ros__parameters:\n    controller: {controller}\n'
+        '    switchable_controllers: [pi_position, self_excited]\n')
+    (d / 'params_files.txt').write_text(
+        order or 'params.yaml\ncontrollers_bbh2.yaml\noverlay.yaml\n')
+    return d
+
+
+def test_analyse_kind_tracking_reads_legs_and_dither_from_the_recorded_params(
+        monkeypatch, tmp_path, capsys):
+    """``./bbh analyse BAG --kind tracking``: a 0.1 mm offset under a 120 Hz ripple."""
+    import json
+    import math
+    from bbh_tools.analyse_cli import main
+    from bbh_core.control.demand import Demand
+    square = Demand('square', 0.0, 2e-3, 0.5, 0.5, 1.0, 2.0)
+    n = 8000
+    demand = [square(1e-3 * k) for k in range(n)]
+    ripple = [0.3e-3 * math.sin(2.0 * math.pi * 120.0 * 1e-3 * k) for k in range(n)]
+    states = [_state(k, demand[k] - 0.1e-3 + ripple[k], demand[k] - 0.1e-3 - ripple[k] * 0.5)
+              for k in range(n)]
+    _fake(monkeypatch, states, [_reference(k, demand[k]) for k in range(n)])
+    d = _recording_dir(tmp_path)
+    assert main([str(d), '--kind', 'tracking', '--start-s', '2', '--json', '--no-plot']) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out['output_joints'] == ['left_leg', 'right_leg']     # config/controllers_bbh2.yaml
+    assert out['averaging_samples'] == 25 and out['levels'] == 6
+    assert out['tracking_error_m'] == pytest.approx(0.1e-3, rel=1e-9)
+    assert out['ripple_rms_m'] == pytest.approx(0.25 * 0.3e-3 / math.sqrt(2.0), rel=0.03)
+    assert out['dither_amplitude'] == 0.1
+
+
+@pytest.mark.parametrize('controller, order, match', [
+    ('self_excited', None, "controller was 'self_excited'"),
+    ('modal', 'params.yaml\nmissing.yaml\n', "lists 'missing.yaml'"),
+])
+def test_analyse_kind_tracking_names_what_is_wrong(monkeypatch, tmp_path, capsys, controller,
+                                                   order, match):
+    from bbh_tools.analyse_cli import main
+    _fake(monkeypatch, [_state(k, 0.0, 0.0) for k in range(3)],
+          [_reference(k, 0.0) for k in range(3)])
+    d = _recording_dir(tmp_path, controller, order)
+    assert main([str(d), '--kind', 'tracking', '--no-plot']) == 2
+    assert match in capsys.readouterr().err
