@@ -6,7 +6,7 @@ in lock-step, standing on the vertical rig; a 2 mm square wave on the average le
 position, without dither and with the thesis' 10 % at 120 Hz.  The tracking error is the
 average position's error averaged over the 25-period repetition of the sampled dither,
 the ripple what that average removes (bbh_core.analysis.tracking).  Measured in-process
-(2026-12-17): 0.189 mm / ripple 0.117 mm without dither, 0.036 mm / 0.320 mm with 10 %.
+(2026-12-17): 0.188 mm / ripple 0.111 mm without dither, 0.034 mm / 0.321 mm with 10 %.
 """
 import numpy as np
 import pytest
@@ -61,7 +61,7 @@ def test_stick_and_jump_without_dither_and_the_10_percent_dither_tracks_closer(s
     assert band_m > plain['tracking_error_m'] > 0.3 * band_m        # Fig 4.9: inside the band
     assert dithered['tracking_error_m'] < 0.5 * plain['tracking_error_m']   # Fig 4.10
     assert dithered['ripple_rms_m'] > 1.5 * plain['ripple_rms_m']   # the dither shakes the spool
-    assert min(plain['levels'], dithered['levels']) == 10
+    assert plain['levels'] == dithered['levels'] == 6             # 4-10 s, 1 s levels
 
 
 def test_graph_and_in_process_agree(square):

@@ -16,7 +16,7 @@ scenario:
 overlay:
   bbh_sim:
     ros__parameters:
-      duration_s: 14.0                        # 5 settled square-wave periods after analysis_start_s
+      duration_s: 10.0                        # 3 square-wave periods (6 levels) after analysis_start_s
       settle_s: 1.5                           # extra spring/ground damping for 1.5 s: the robot stands still before the square wave
   bbh_controller:
     ros__parameters:
