@@ -77,15 +77,16 @@ def test_graph_and_in_process_agree(square):
 
 
 def test_analyse_replays_the_recording(square, capsys):
-    """``./bbh analyse BAG --kind tracking`` finds the legs and the dither in the recorded
-    params and gives the scenario's figures again."""
+    """``./bbh analyse BAG`` sees a square-wave run in the recorded params (--kind auto),
+    finds the legs and the dither there and gives the scenario's figures again."""
     import json
     from bbh_tools.analyse_cli import main
     sc, runs = square
     run = runs[0.1]
-    assert main([str(run['bag']), '--kind', 'tracking', '--start-s', str(sc.analysis_start_s),
-                 '--json', '--no-plot']) == 0
+    assert main([str(run['bag']), '--start-s', str(sc.analysis_start_s), '--json',
+                 '--no-plot']) == 0
     out = json.loads(capsys.readouterr().out)
+    assert out['kind'] == 'tracking'
     assert out['dither_amplitude'] == 0.1
     for key in ('tracking_error_m', 'ripple_rms_m', 'raw_error_m', 'levels'):
         assert out[key] == run['metrics'][key], key

@@ -6,9 +6,10 @@ Usage::
             [--kind auto|bench|hopping|tracking] [--start-s T]
             [--source measured|truth] [--piston-area-m2 A]
 
-``--kind auto`` (default) picks ``hopping`` when the recording holds the
-estimator's ``/bbh/estimation/hopper_state`` (the BBH2 scenarios), else
-``bench``.  A recording across simulator resets holds several runs (sim time
+``--kind auto`` (default) picks ``tracking`` when the recorded params ran the
+modal controller on a square-wave demand, else ``hopping`` when the recording
+holds the estimator's ``/bbh/estimation/hopper_state`` (the BBH2 scenarios),
+else ``bench``.  A recording across simulator resets holds several runs (sim time
 goes back to 0 at each): both kinds analyse the last one and report how many
 there were (``runs``).
 
@@ -171,6 +172,16 @@ def _node_values(params_path: pathlib.Path, node: str) -> dict[str, Any]:
     return out
 
 
+def _is_square_wave_run(path: pathlib.Path) -> bool:
+    """Whether the recorded params ran the modal controller on a square-wave demand
+    (``bbh2_square_wave``): what ``--kind auto`` analyses as tracking."""
+    params_path = _find_params(path)
+    if params_path is None:
+        return False
+    ctrl = _node_values(params_path, 'bbh_controller')
+    return ctrl.get('controller') == 'modal' and ctrl.get('demand.kind') == 'square'
+
+
 def _theory(robot: RobotParams) -> dict[str, float] | None:
     """Paper 1 eqs 12-16 for the run's first actuator, with the thesis K_p = 200 1/m."""
     act = robot.actuators[0]
@@ -212,7 +223,8 @@ def _parser() -> argparse.ArgumentParser:
                     'integral; thesis sec 3.3, Paper 1 eq 16).')
     p.add_argument('recording', help='bag directory/file, or the recording directory holding it')
     p.add_argument('--kind', choices=('auto', 'bench', 'hopping', 'tracking'), default='auto',
-                   help=f'auto (default): hopping if {HOPPER_TOPIC} is recorded, else bench; '
+                   help='auto (default): tracking if the recorded params ran modal on a square '
+                        f'wave, else hopping if {HOPPER_TOPIC} is recorded, else bench; '
                         'tracking: square-wave tracking of the modal average leg position')
     p.add_argument('--start-s', type=float, default=0.0,
                    help='hopping, tracking: metrics from this sim time on [s] (default 0; the '
@@ -429,7 +441,8 @@ def _run(args: argparse.Namespace) -> int:
     bag = _bag_module()
     kind = args.kind
     if kind == 'auto':
-        kind = 'hopping' if _has_topic(bag, path, HOPPER_TOPIC) else 'bench'
+        kind = 'tracking' if _is_square_wave_run(path) else \
+            'hopping' if _has_topic(bag, path, HOPPER_TOPIC) else 'bench'
     if kind == 'hopping':
         return _run_hopping(args, path, recording_dir)
     if kind == 'tracking':

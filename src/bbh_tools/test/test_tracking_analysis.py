@@ -93,7 +93,7 @@ def test_tracking_needs_the_modal_controller(tmp_path):
         tracking_setup(sc)
 
 
-def _recording_dir(tmp_path, controller='modal', order=None):
+def _recording_dir(tmp_path, controller='modal', order=None, demand='square'):
     """A recording directory as bbh_tools.graph writes it: the params files and their order."""
     d = tmp_path / 'bag'
     d.mkdir()
@@ -102,6 +102,7 @@ def _recording_dir(tmp_path, controller='modal', order=None):
         (REPO / 'config' / 'controllers_bbh2.yaml').read_text())
     (d / 'overlay.yaml').write_text(
         f'bbh_controller:\n  ros__parameters:\n    controller: {controller}\n'
+        f'    demand: {{kind: {demand}}}\n'
         '    switchable_controllers: [pi_position, self_excited]\n')
     (d / 'params_files.txt').write_text(
         order or 'params.yaml\ncontrollers_bbh2.yaml\noverlay.yaml\n')
@@ -123,8 +124,9 @@ def test_analyse_kind_tracking_reads_legs_and_dither_from_the_recorded_params(
               for k in range(n)]
     _fake(monkeypatch, states, [_reference(k, demand[k]) for k in range(n)])
     d = _recording_dir(tmp_path)
-    assert main([str(d), '--kind', 'tracking', '--start-s', '2', '--json', '--no-plot']) == 0
+    assert main([str(d), '--start-s', '2', '--json', '--no-plot']) == 0     # --kind auto
     out = json.loads(capsys.readouterr().out)
+    assert out['kind'] == 'tracking'
     assert out['output_joints'] == ['left_leg', 'right_leg']     # config/controllers_bbh2.yaml
     assert out['averaging_samples'] == 25 and out['levels'] == 6
     assert out['tracking_error_m'] == pytest.approx(0.1e-3, rel=1e-9)
@@ -144,3 +146,12 @@ def test_analyse_kind_tracking_names_what_is_wrong(monkeypatch, tmp_path, capsys
     d = _recording_dir(tmp_path, controller, order)
     assert main([str(d), '--kind', 'tracking', '--no-plot']) == 2
     assert match in capsys.readouterr().err
+
+
+@pytest.mark.parametrize('controller, demand, expected', [
+    ('modal', 'square', True), ('modal', 'constant', False),       # bbh2_sine_excitation holds
+    ('self_excited', 'square', False)])
+def test_auto_kind_is_tracking_for_modal_on_a_square_wave(tmp_path, controller, demand, expected):
+    from bbh_tools.analyse_cli import _is_square_wave_run
+    d = _recording_dir(tmp_path, controller, demand=demand)
+    assert _is_square_wave_run(d) is expected
