@@ -25,6 +25,7 @@ bbh_estimator:
       on_threshold_m: 3.0e-3                      # estimate: above the in-flight ringing of the foot on the spring (full model, vertical rig: up to 2.4 mm at S = 0.01, 5 mm at S = 0.03 for < 20 ms); 1 mm gave 16 false touchdowns in 2.5 s of S = 0.01 hopping, 3 mm none; 29 N of spring force (9.62 N/mm, Paper 3 Table 2)
       off_threshold_m: 0.5e-3                     # estimate: 8 encoder counts of l_s (0.045 deg/count x 75 mm = 0.06 mm, §3.1.3.2) above the flight floor
       min_phase_s: 0.02                           # estimate: a tenth of the ~0.15 s stance at 3 Hz (§4.3.2) rejects impact chatter
+      lift_off_knee_window_s: 0.0                 # estimate: off, lift-off at l_s = 0 (§5.2: no foot switch, the spring shows the phase).  0.012 (twice the ~6 ms spring-back of a foot that leaves the ground loaded) dates it at the knee of that fall; on the planar landings that is closer to the end of the toe's load but 8 ms early against the contact flags where the sprung-back foot slaps the ground again (README "Estimator validation")
       velocity_window_s: 0.02                     # estimate: first 20 ms of stance for the touchdown velocity fit
       velocity_cutoff_hz: 50.0                    # estimate: 15x the 3 Hz hopping frequency (§4.3.2), 3 ms lag
       attitude_time_constant_s: 1.0               # estimate: the ±2° orientation (Table 3.9) corrects the integrated gyro over ~1 s, several hops; sample noise then moves the pitch by < 0.02° within the 20 ms velocity fit

@@ -414,3 +414,55 @@ def test_bbh2_estimator_config_fragment(bbh2_robot):
     assert e.virtual_leg_length_m == pytest.approx(
         float(np.hypot(*(truth.foot_position_m[0] - cog))), abs=1e-3)
     assert e.spring_displacement_m == pytest.approx([0.0, 0.0], abs=1e-12)
+
+
+def _lift_off(trace_m, knee_window_s, dt=DT):
+    """The lift-off event of a stance sampled every dt from t = 0 (trace (n,) [m])."""
+    det = LegPhaseDetector(0, on_threshold_m=3e-3, off_threshold_m=0.5e-3, min_phase_s=0.02,
+                           velocity_window_s=0.02, gravity_m_s2=G, knee_window_s=knee_window_s)
+    events = [ev for k, x in enumerate(trace_m) if (ev := det.update(k * dt, float(x)))]
+    assert [e.kind for e in events] == ['touchdown', 'lift_off']
+    return events[1]
+
+
+def test_lift_off_of_a_springing_back_foot_is_dated_at_its_knee():
+    """The toe leaves the ground loaded (7.3 mm); the free foot springs back in a quarter
+    period of 6 ms (w = 262 rad/s), the fall of the full BBH2 model at 0.24 m/s.  The zero
+    crossing dates the lift-off that late.  The knee is where the band's line (the
+    cosine's tangent at l_s = 0, slope -L w) reaches the plateau L: 1/w before the zero,
+    so (pi/2 - 1)/w = 2.2 ms after the true lift-off for a cosine.  (The model's fall is
+    steeper than a cosine, as it overshoots l_s = 0: 0.6 ms there.)"""
+    t = np.arange(0.0, 0.12, DT)
+    t_lo, w = 0.0605, math.pi / 2 / 0.006
+    stance = np.clip(1.5 * t / 0.01, 0.0, 1.0) * 8e-3 - 0.07 * np.clip(t - 0.01, 0.0, None)
+    level = 8e-3 - 0.07 * (t_lo - 0.01)
+    free = level * np.cos(np.clip(w * (t - t_lo), 0.0, math.pi / 2))
+    ls = np.where(t < t_lo, stance, free)
+    late = _lift_off(ls, 0.0)
+    knee = _lift_off(ls, 0.012)
+    assert late.time_s - t_lo == pytest.approx(0.006, abs=1e-3)   # at l_s = 0
+    assert 0.0 <= knee.time_s - t_lo <= (math.pi / 2 - 1.0) / w + 0.5e-3
+    assert knee.detected_time_s == late.detected_time_s           # the decision is not moved
+    assert knee.stance_duration_s == pytest.approx(late.stance_duration_s - (late.time_s
+                                                                              - knee.time_s))
+    # the knee must lie within the window before l_s = 0: 3 ms finds none
+    assert _lift_off(ls, 0.003).time_s == late.time_s
+
+
+@pytest.mark.parametrize('shape', ['linear', 'decelerating'])
+def test_quasi_static_unloading_keeps_the_zero_crossing(shape):
+    """A foot loaded until l_s = 0 (a steady or slowing fall) has no knee: the same time."""
+    t = np.arange(0.0, 0.12, DT)
+    tau = np.clip((t - 0.03) / 0.03, 0.0, 1.0)
+    fall = 1.0 - tau if shape == 'linear' else (1.0 - tau) ** 2
+    ls = np.where(t < 0.005, 0.0, 8e-3 * fall)
+    late, knee = _lift_off(ls, 0.0), _lift_off(ls, 0.012)
+    assert knee.time_s == late.time_s
+    if shape == 'linear':
+        assert knee.time_s == pytest.approx(0.06, abs=1e-6)
+
+
+def test_knee_window_must_fit_the_history():
+    with pytest.raises(ValueError, match=r'knee_window_s \(0\.2\) < history_s \(0\.1\)'):
+        LegPhaseDetector(0, on_threshold_m=3e-3, off_threshold_m=0.5e-3, min_phase_s=0.02,
+                         velocity_window_s=0.02, gravity_m_s2=G, knee_window_s=0.2)

@@ -16,6 +16,17 @@ to l_s = 0 (touchdown: first instant the spring is loaded; lift-off: the
 instant it returns to its natural length).  With fewer than two band samples
 the crossing of the off level is interpolated instead.
 
+Lift-off with spring-back (``knee_window_s`` > 0): a foot with inertia can
+leave the ground with its spring still loaded (BBH2 at 0.24 m/s: 7.2 mm, full
+model), and the free foot then springs back to l_s = 0 some 6 ms later, an
+accelerating fall after a slow stance decline.  The zero crossing then dates
+the lift-off that late.  So before the band the history is walked back, within
+``knee_window_s`` of the zero crossing, while each sample's fall is at least
+half the band slope's; the first slower fall is the knee, the end of the stance
+plateau at level L, and the lift-off is where the band line reaches L.  A fall
+that is steady or slows towards zero (quasi-static unloading, foot loaded to
+l_s ≈ 0) has no knee in the window and keeps the zero crossing.
+
 Hop figures (§5.3.2): stance duration T_s = t_LO − t_TD; flight time
 T_f = t_TD − t_LO(previous); apex height from a ballistic flight,
 h = g T_f² / 8, which is the CoG apex above the mean of its lift-off and
@@ -64,8 +75,10 @@ class HopEvent:
 
 
 # parameter vector of phase_update
-(PRM_ON, PRM_OFF, PRM_MIN_PHASE, PRM_VEL_WINDOW, PRM_G, PRM_HISTORY) = range(6)
-N_PRM = 6
+(PRM_ON, PRM_OFF, PRM_MIN_PHASE, PRM_VEL_WINDOW, PRM_G, PRM_HISTORY, PRM_KNEE_WINDOW) = range(7)
+N_PRM = 7
+#: a knee is a sample whose fall is below this fraction of the band slope's (module docstring)
+KNEE_SLOPE_FRACTION = 0.5
 # scalar state row of one leg
 (ST_STANCE, ST_PHASE_START, ST_LAST_TD, ST_LAST_LO, ST_TD_VEL, ST_APEX, ST_STANCE_DUR,
  ST_FLIGHT, ST_HOPS, ST_VEL_DONE, ST_H_HEAD, ST_H_LEN, ST_F_HEAD, ST_F_LEN, ST_V_LEN) = range(15)
@@ -165,8 +178,30 @@ def _edge_time(rising, prm, st, buf, cap) -> float:
     ok, a, b = _line_fit(band_t, band_y, nb)
     if ok and ((b > 0.0) if rising else (b < 0.0)):
         ref = crossing if have_crossing else now
-        return min(max(-a / b, ref - prm[PRM_HISTORY]), ref + prm[PRM_HISTORY])
+        t_zero = min(max(-a / b, ref - prm[PRM_HISTORY]), ref + prm[PRM_HISTORY])
+        if not rising and prm[PRM_KNEE_WINDOW] > 0.0:
+            return _knee_time(prm, st, buf, cap, band_t[nb - 1], band_y[nb - 1], a, b, t_zero)
+        return t_zero
     return crossing if have_crossing else now
+
+
+@njit
+def _knee_time(prm, st, buf, cap, t_start, y_start, a, b, t_zero) -> float:
+    """Lift-off at the knee before the band's oldest sample (t_start, y_start), or t_zero."""
+    head = int(st[ST_H_HEAD])
+    n = int(st[ST_H_LEN])
+    ht, hy = buf[BUF_HT], buf[BUF_HY]
+    prev_t, prev_y = t_start, y_start
+    for i in range(n - 1, -1, -1):
+        j = (head + i) % cap
+        if ht[j] >= t_start:
+            continue
+        if t_zero - ht[j] > prm[PRM_KNEE_WINDOW]:
+            break
+        if hy[j] - prev_y < KNEE_SLOPE_FRACTION * (-b) * (prev_t - ht[j]):
+            return min(max((hy[j] - a) / b, ht[j]), t_zero)
+        prev_t, prev_y = ht[j], hy[j]
+    return t_zero
 
 
 @njit
@@ -290,15 +325,18 @@ def buffer_full_message(capacity: int, history_s: float) -> str:
 
 def detector_parameters(on_threshold_m: float, off_threshold_m: float, min_phase_s: float,
                         velocity_window_s: float, gravity_m_s2: float,
-                        history_s: float) -> np.ndarray:
+                        history_s: float, knee_window_s: float = 0.0) -> np.ndarray:
     """The parameter vector (N_PRM,) of :func:`phase_update`, checked."""
     if not 0.0 < off_threshold_m < on_threshold_m:
         raise ValueError(f'need 0 < off_threshold_m ({off_threshold_m}) < '
                          f'on_threshold_m ({on_threshold_m})')
+    if not 0.0 <= knee_window_s < history_s:
+        raise ValueError(f'need 0 <= knee_window_s ({knee_window_s}) < history_s ({history_s})')
     prm = np.zeros(N_PRM)
     prm[PRM_ON], prm[PRM_OFF], prm[PRM_MIN_PHASE] = on_threshold_m, off_threshold_m, min_phase_s
     prm[PRM_VEL_WINDOW], prm[PRM_G], prm[PRM_HISTORY] = (velocity_window_s, gravity_m_s2,
                                                          history_s)
+    prm[PRM_KNEE_WINDOW] = knee_window_s
     return prm
 
 
@@ -313,10 +351,12 @@ class LegPhaseDetector:
 
     def __init__(self, leg: int, on_threshold_m: float, off_threshold_m: float,
                  min_phase_s: float, velocity_window_s: float, gravity_m_s2: float,
-                 history_s: float = 0.1, capacity: int = DEFAULT_CAPACITY):
+                 history_s: float = 0.1, capacity: int = DEFAULT_CAPACITY,
+                 knee_window_s: float = 0.0):
         self.leg = leg
         self.params = detector_parameters(on_threshold_m, off_threshold_m, min_phase_s,
-                                          velocity_window_s, gravity_m_s2, history_s)
+                                          velocity_window_s, gravity_m_s2, history_s,
+                                          knee_window_s)
         self.state = initial_state()
         self.buffers = np.zeros((N_BUF, int(capacity)))
         self._ev = np.zeros(N_EV)

@@ -110,6 +110,9 @@ def estimator_specs(prefix: str = 'estimator') -> list[ParamSpec]:
         f('off_threshold_m', 'stance -> flight when l_s falls below this [m]', default=0.3e-3,
           minimum=0.0, exclusive_minimum=True),
         f('min_phase_s', 'shortest stance or flight accepted [s]', default=0.02, minimum=0.0),
+        f('lift_off_knee_window_s', 'lift-off dated at the knee of a spring-back fall found '
+          'within this time before l_s = 0, instead of at l_s = 0; 0 turns it off [s] '
+          '(contact module docstring)', default=0.0, minimum=0.0, maximum=0.05),
         f('velocity_window_s', 'stance time over which the touchdown velocity is fitted [s]',
           default=0.02, minimum=0.0, exclusive_minimum=True),
         f('velocity_cutoff_hz', 'low-pass cut-off of the differentiated signals [Hz]',
@@ -342,7 +345,8 @@ class HopperEstimator:
                                                            f'({on}), got {off}')
         g = robot.rig.gravity_m_s2
         self._det_prm = ct.detector_parameters(on, off, v[f'{prefix}.min_phase_s'],
-                                               v[f'{prefix}.velocity_window_s'], g, 0.1)
+                                               v[f'{prefix}.velocity_window_s'], g, 0.1,
+                                               v[f'{prefix}.lift_off_knee_window_s'])
         na, nl = len(acts), self.n_legs
         # explicit state of the period (estimate_period): derivative filters, the legs' phases
         self._filt = np.zeros(filter_size(na, nl))
