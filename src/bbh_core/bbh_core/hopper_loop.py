@@ -381,6 +381,9 @@ class HopperLoop:
         ``stage_ns`` (len(:data:`STAGES`),) accumulates the wall time of each
         stage [ns] read from ``clock`` (e.g. ``time.perf_counter_ns``).
 
+        After an exception in the controller or the plant, :attr:`last_estimate` is
+        the estimate of period k, the one the controller was given.
+
         :raises bbh_core.plant.PlantDivergedError: when the robot fell or the
             integration diverged (the plant is left at the start of the period).
         """
@@ -415,6 +418,7 @@ class HopperLoop:
                                     measured.piston_pressure_pa,
                                     self.hw.joint_angles_rad if self.estimator.needs_heel_angles
                                     else None, pitch)
+        self.last_estimate = est
         if timed:
             c4 = clock()
         drive = self.switcher.update(control_input_from_estimate(est), t_s)
@@ -442,7 +446,6 @@ class HopperLoop:
             log.body_pose[r] = truth.body_pose
             log.hop_count[r] = est.hop_count
             self._row = r + 1
-        self.last_estimate = est
         self.k = k + 1
         if timed:
             c8 = clock()
@@ -485,6 +488,7 @@ class HopperLoop:
             c3 = clock()
         y, pr = est_.run_period(t_s, measured.piston_position_m, measured.piston_pressure_pa,
                                 hw.joint_angles_rad if est_.needs_heel_angles else None, 0.0)
+        self._estimate_inputs = (t_s, measured)           # built on access (last_estimate)
         if timed:
             c4 = clock()
         sw = self.switcher
@@ -501,9 +505,9 @@ class HopperLoop:
                 raise ValueError(f'controller {sw.active_name!r} returned '
                                  f'{self._raw_drive!r}; need {sw.n_actuators} finite drives')
             sw.last_drive = drive
-            est = None
         else:
             est = est_.estimate(t_s, y, pr, 0.0)
+            self.last_estimate = est
             drive = sw.update(control_input_from_estimate(est), t_s)
         if timed:
             c5 = clock()
@@ -536,10 +540,6 @@ class HopperLoop:
             c7 = clock()
         if row >= 0:
             self._row = row + 1
-        if est is None:
-            self._estimate_inputs = (t_s, measured)       # built on access (last_estimate)
-        else:
-            self.last_estimate = est
         self.k = k + 1
         if timed:
             c8 = clock()
@@ -588,7 +588,8 @@ class HopperLoop:
         """Run ``n_periods`` periods: :meth:`step` by step, or many in one compiled call
         (:func:`run_periods`) while the self-excited controller is engaged and no switch
         or settling change is due.  Same results as calling :meth:`step` that often,
-        except that :attr:`last_estimate` is None after an exception in a batch.
+        :attr:`last_estimate` included, except after an estimator error in a batch
+        (then None: the batch builds no estimate of the periods before it).
 
         :raises bbh_core.plant.PlantDivergedError, ValueError: as :meth:`step`.
         """
@@ -649,8 +650,10 @@ class HopperLoop:
             self._row = min(self._row + done, len(log.time_s))
         if code in (RUN_DONE, RUN_SENSOR_FAULT):
             self._estimate_inputs = ((self.k - 1) * self.dt_s, measured)
-        else:
-            self.last_estimate = None            # the run ends with an exception
+        elif code == RUN_ESTIMATOR_ERROR:
+            self.last_estimate = None
+        else:                                    # period self.k failed after its estimate
+            self._estimate_inputs = (self.k * self.dt_s, measured)
         if code == RUN_SENSOR_FAULT:
             safety.sensor_fault(self.k - 1, int(info[I_DETAIL]), hw._pot_v, hw._p_v)
         elif code == RUN_ESTIMATOR_ERROR:

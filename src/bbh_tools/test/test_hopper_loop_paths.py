@@ -101,26 +101,35 @@ def test_compiled_batches_equal_the_object_path(make, n):
 
 def test_a_fall_in_a_batch_is_the_fall_of_the_object_path():
     """The planar robot (no balance control) falls at about 0.96 s: the same error, at the
-    same period, with the plant restored to before it, either way."""
+    same period, with the plant restored to before it, and the same last estimate (that of
+    the failing period, which the controller was given), on every path."""
     errors, loops = [], []
-    for batched in (False, True):
+    for path in ('objects', 'compiled stages', 'batches'):
         loop = _planar()
         loop.start_log(1500)
         with pytest.raises(PlantDivergedError, match='robot fell in period') as exc:
-            if batched:
+            if path == 'batches':
                 loop.advance(1500)
             else:
-                loop.fast = False
+                loop.fast = path == 'compiled stages'
                 for _ in range(1500):
                     loop.step()
         errors.append(str(exc.value))
         loops.append(loop)
-    assert errors[0] == errors[1]
-    assert loops[0].k == loops[1].k and 900 < loops[0].k < 1100
-    assert np.array_equal(loops[0].plant.y, loops[1].plant.y)
-    k = loops[0].k                               # rows of the periods done
-    assert np.array_equal(loops[0].log.body_pose[:k], loops[1].log.body_pose[:k])
-    assert np.array_equal(loops[0].log.drive[:k], loops[1].log.drive[:k])
+    assert errors[0] == errors[1] == errors[2]
+    k = loops[0].k                               # the failing period; rows of the periods done
+    assert 900 < k < 1100 and all(x.k == k for x in loops)
+    assert f'period {k}' in errors[0]
+    estimates = [x.last_estimate for x in loops]
+    assert all(e is not None and e.time_s == pytest.approx(k * loops[0].dt_s) for e in estimates)
+    for x in loops[1:]:
+        assert np.array_equal(loops[0].plant.y, x.plant.y)
+        assert np.array_equal(loops[0].log.body_pose[:k], x.log.body_pose[:k])
+        assert np.array_equal(loops[0].log.drive[:k], x.log.drive[:k])
+    for e in estimates[1:]:
+        for name in ('spring_displacement_m', 'piston_velocity_m_s', 'foot_position_m', 'stance'):
+            assert np.array_equal(getattr(e, name), getattr(estimates[0], name)), name
+        assert e.hop_count == estimates[0].hop_count
 
 
 def test_a_sensor_fault_latches_the_same_way_in_a_batch():
