@@ -14,8 +14,8 @@
       rig: vertical                               # Fig 4.3: body constrained to vertical motion (planar, fixed_body, pinned_foot also valid)
     timing:
       control_period_s: 0.001                     # Table 3.10: 1 kHz sampling
-      integration_substeps: 4                     # estimate: RK4 at 250 us (stable: fastest modes ~1800 rad/s toe-ground, 940 rad/s spool); halving it changes a 2 s hopping run by < 0.05% RMS (replayed valve drive, test_bbh2_plant)
-      integration_scheme: rk4                     # estimate: classical RK4. low_dissipation_rk4 with integration_substeps 3 keeps the lossless drop's energy (0.05% against 0.92%) at one derivative fewer per period, but with it the planar 0.24 m/s lift-off error is 5.85 ms, over issue 4's 5 ms (README "Integration scheme")
+      integration_substeps: 3                     # estimate: 3 x 333 us (15 derivatives per period; stable: fastest modes ~1800 rad/s toe-ground, 940 rad/s spool); halving it changes a 2 s hopping run by <= 0.07% RMS (replayed valve drive, test_bbh2_plant)
+      integration_scheme: low_dissipation_rk4     # estimate: 4th order, 5 stages, no (w h)^6 damping (bbh_core.rk_schemes): the lossless drop keeps its energy to 0.05%, against 0.92% with classical RK4 x 4, which damped the undamped toe-ground chatter numerically (README "Integration scheme")
     hydraulics:
       supply_pressure_pa: 160.0e+5                # Paper 3 Table 3
       return_pressure_pa: 0.0                     # Paper 3 Table 3

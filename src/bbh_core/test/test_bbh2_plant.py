@@ -22,18 +22,20 @@ def _robot(values, **changes):
     return RobotParams.from_values(v)
 
 
-@pytest.mark.parametrize('scheme, steps', [('low_dissipation_rk4', 3), ('rk4', 8)])
+@pytest.mark.parametrize('scheme, steps', [(None, None), ('rk4', 8)], ids=['shipped', 'rk4x8'])
 def test_energy_is_conserved_without_dissipation(bbh2_values, scheme, steps):
     """Dropped onto the ground, valves closed, every damper and friction off: drift < 0.5%.
 
-    Measured: low_dissipation_rk4 at 3 steps of 333 us (15 derivatives per period), 1.2 mJ
-    worst drift against 2.17 J of peak kinetic energy over 5 s (0.053%; 0.03-0.14% for
-    k_y = 5e4-9e4 N/m instead of 1e5); classical RK4 at 125 us, 0.7 mJ (0.031%).  The
-    shipped RK4 at 4 steps of 250 us (16 derivatives) loses 20 mJ (0.92%; 0.07-1.24% over
-    those k_y), steadily: its (w h)^6 / 72 damping per step of the undamped 281 Hz
-    toe-on-ground chatter, which the low-dissipation scheme cancels (README "Integration
-    scheme").
+    Measured: the shipped step of config/bbh2.yaml (low_dissipation_rk4, 3 steps of 333 us,
+    15 derivatives per period), 1.2 mJ worst drift against 2.17 J of peak kinetic energy
+    over 5 s (0.053%; 0.03-0.14% for k_y = 5e4-9e4 N/m instead of 1e5); classical RK4 at
+    125 us, 0.7 mJ (0.031%).  Classical RK4 at 4 steps of 250 us (16 derivatives, the
+    default until 2026-12-20) loses 20 mJ (0.92%), steadily: its (w h)^6 / 72 damping per
+    step of the undamped 281 Hz toe-on-ground chatter, which the low-dissipation scheme
+    cancels (README "Integration scheme").
     """
+    scheme = scheme or bbh2_values['timing.integration_scheme']
+    steps = steps or bbh2_values['timing.integration_substeps']
     values = dict(bbh2_values)
     for s in ('left_spring', 'right_spring'):
         values[f'springs.{s}.damping_n_s_per_m'] = 0.0
@@ -185,9 +187,10 @@ def _lift_off_per_cycle(bbh2, standing, frequency_hz, cycles):
 def test_sinusoid_excitation_lifts_off_at_resonance_only(bbh2, bbh2_standing):
     """§4.3.2, Figs 4.13-4.15: 2 mm sinusoid on the average leg position.
 
-    Measured: 1 Hz never lifts off; 2 Hz shows the 1 Hz beat of the 2 Hz drive with the
-    3 Hz natural mode (spring minimum 5.0 mm against 9.7 mm at 1 Hz; static 12.9 mm) but
-    no lift-off, unlike Fig 4.14; 3 Hz lifts off in 11 of 12 cycles.
+    Measured (2026-12-20, shipped step): 1 Hz never lifts off; 2 Hz shows the 1 Hz beat of
+    the 2 Hz drive with the 3 Hz natural mode (spring minimum per 0.25 s 5.0-13.2 mm against
+    9.6 mm at 1 Hz; static 12.9 mm) but no lift-off, unlike Fig 4.14; 3 Hz lifts off in 7
+    of its 9 cycles.
     """
     off1, tr1 = _lift_off_per_cycle(bbh2, bbh2_standing, 1.0, 3)
     assert off1.sum() == 0 and tr1.spring_extension_m.min() > 0.0
@@ -196,6 +199,9 @@ def test_sinusoid_excitation_lifts_off_at_resonance_only(bbh2, bbh2_standing):
     off2, tr2 = _lift_off_per_cycle(bbh2, bbh2_standing, 2.0, 6)
     s = tr2.spring_extension_m[:, 0]
     mins = np.array([s[i:i + 250].min() for i in range(0, len(s), 250)])
+    print(f'lift-off cycles: 1 Hz {np.count_nonzero(off1)}/3, 2 Hz {np.count_nonzero(off2)}/6, '
+          f'3 Hz {np.count_nonzero(off3)}/9; spring minimum [mm]: 1 Hz '
+          f'{1e3 * tr1.spring_extension_m.min():.2f}, 2 Hz per 0.25 s {np.round(1e3 * mins, 2)}')
     assert mins.min() < 0.6 * tr1.spring_extension_m.min()     # larger swing than at 1 Hz
     assert mins.max() > 1.8 * mins.min()                        # beat: envelope modulated
     assert off2.sum() < off3.sum()
@@ -252,7 +258,8 @@ def test_halving_the_step_changes_a_hopping_trajectory_less_than_half_a_percent(
     the integrator only.  (Re-closing the loop at each step size compares two different
     runs: the backlash and stick-slip make the closed loop sensitive to round-off; the
     left and right legs of one run already drift apart at the 1e-16 level that way.)
-    Measured: 0.005% RMS change of the body height, <= 0.05% of the pistons.
+    Measured at the shipped 3 x 333 us against 6 x 167 us: 0.004% RMS change of the body
+    height, <= 0.07% of the pistons (RK4 x 4 against x 8: 0.005%, <= 0.05%).
     """
     demands = rr.leg_sine_demands(bbh2, 0.002, 3.0, 0.0)
     plant = copy.deepcopy(bbh2_standing)
@@ -303,7 +310,7 @@ def test_falling_over_on_the_planar_rig_stops_with_a_clear_error(bbh2_values):
 def test_oil_compressibility_keeps_an_oscillation_going(bbh2_values):
     """§5.2.3 / Paper 3 §17: PI hold (Table 5.2) after a 2 mm drop, nominal oil vs near-rigid oil.
 
-    Measured (body peak-to-peak per second, 9-12 s): nominal oil 10.5, 11.3, 8.0, 5.3 mm with
+    Measured (body peak-to-peak per second, 9-12 s): nominal oil 10.6, 11.3, 7.7, 5.4 mm with
     the piston hunting 0.70 mm; 30x bulk modulus 2.9, 2.0, 1.4, 1.0 mm, decaying by 30%
     per second, piston still.  In this model the sustained motion comes from the
     backlash/PI hunting of the piston, which only exists when load changes can push the
@@ -312,7 +319,7 @@ def test_oil_compressibility_keeps_an_oscillation_going(bbh2_values):
     touch-down retraction from a K_p = 320 loop: 0.06 < 0.1).
     """
     result = {}
-    for scale, substeps in ((1.0, 4), (30.0, 12)):
+    for scale, substeps in ((1.0, bbh2_values['timing.integration_substeps']), (30.0, 12)):
         robot = _robot(bbh2_values, **{'hydraulics.bulk_modulus_pa': 1.4e9 * scale,
                                        'timing.integration_substeps': substeps,
                                        'rig.initial_clearance_m': 0.002})

@@ -175,9 +175,10 @@ def test_softer_effective_oil_turns_the_pi_hold_oscillation_into_momentary_hops(
     The shipped B = 1.4 GPa (B/V_t = the stiff-system elastance of Paper 1 Table 3, which is
     the oil alone) keeps 5-11 mm of body motion going without lift-off.  §4.2.1 says BBH2's
     B includes the hose expansion, so the effective value is lower; the thesis gives no
-    number.  Measured with 0.5 GPa: body 35-57 mm ptp per second to the end, airborne
-    54-222 ms in every second (the momentary lift-off of Fig 5.17); 0.7 GPa: airborne only
-    in the first 3 s, then decaying to 3.8 mm; 1.4 GPa: airborne only in the first second.
+    number.  Measured with 0.5 GPa: airborne 124-234 ms in every second (the momentary
+    lift-off of Fig 5.17; 54-222 ms on the RK4 x 4 step before 2026-12-20, body 35-57 mm ptp
+    per second); 0.7 GPa (RK4 x 4): airborne only in the first 3 s, then decaying to 3.8 mm;
+    1.4 GPa: airborne only in the first second (21 ms).
     """
     from bbh_core import robot_runs as rr
     from bbh_core.params import RobotParams

@@ -127,3 +127,39 @@ def test_contact_chatter_is_not_a_phase():
                        0], dtype=bool)
     np.testing.assert_array_equal(debounce_contact(c, 2), expect)
     np.testing.assert_array_equal(debounce_contact(c, 1), c)
+
+
+def test_a_loaded_lift_off_is_scored_against_the_flags_and_the_spring_return():
+    """A foot leaving the ground with its spring loaded at L springs back as L cos(w t).
+
+    Against the contact flag, a lift-off dated at the spring's return is late by the
+    quarter period pi / (2 w); against the true spring's return it is on time, and the
+    score carries L, the true l_s at the flagged lift-off.
+    """
+    from bbh_core.analysis.estimation import score_log, spring_return_time
+    dt, w, loaded_m, t_lo = 1e-3, 2 * math.pi * 40.0, 7e-3, 0.2605
+    t = np.arange(0.0, 0.4, dt)
+    td = 0.0305
+    back = np.cos(np.minimum(w * (t - t_lo), math.pi))
+    back = np.where(back > 0.0, back, 0.05 * back)     # the compression stop: 20x stiffer
+    spring = np.where(t < t_lo, loaded_m * np.clip((t - td) / 0.01, 0.0, 1.0), loaded_m * back)
+    contact = (t >= td) & (t < t_lo)
+    t_back = t_lo + math.pi / (2 * w)
+    # linear interpolation across the kink at the stop: within half a sample
+    assert spring_return_time(t, spring, t_lo) == pytest.approx(t_back, abs=0.5 * dt)
+    events = [SimpleNamespace(kind='touchdown', leg=0, time_s=td, apex_height_m=math.nan),
+              SimpleNamespace(kind='lift_off', leg=0, time_s=t_back, touchdown_time_s=td,
+                              touchdown_velocity_m_s=math.nan)]
+    arr = {'time_s': t, 'spring_est_m': spring[:, None], 'spring_true_m': spring[:, None],
+           'in_contact': contact[:, None], 'body_height_m': np.zeros_like(t),
+           'body_vx_m_s': np.zeros_like(t)}
+    score = score_log(arr, events, 0.0)
+    # the flag falls at the first sample out of contact (t_lo rounded up to the grid)
+    assert score.lift_off_errors_s[0] == pytest.approx(math.pi / (2 * w) - 0.5e-3, abs=1e-9)
+    assert abs(score.lift_off_return_errors_s[0]) <= 0.5 * dt
+    assert score.lift_off_spring_m[0] == pytest.approx(loaded_m * math.cos(w * 0.5e-3),
+                                                       rel=1e-6)
+    ok = score.meets_targets()
+    assert not ok['events_within_5ms'] and ok['lift_offs_within_5ms_of_spring_return']
+    # a spring that never returns has no return time
+    assert math.isnan(spring_return_time(t, np.full_like(t, 1e-3), 0.1))

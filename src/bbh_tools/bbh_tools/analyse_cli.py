@@ -59,7 +59,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from bbh_core.analysis import bench
-from bbh_core.params import ParamsError, ParamsFileError, RobotParams, load_robot
+from bbh_core.params import ParamsError, ParamsFileError, RobotParams
 from bbh_tools.graph import PARAMS_ORDER_FILE_NAME
 
 REFERENCE_TOPIC = '/bbh/control/reference'
@@ -172,6 +172,14 @@ def _node_values(params_path: pathlib.Path, node: str) -> dict[str, Any]:
     return out
 
 
+def _recorded_robot(params_path: pathlib.Path):
+    """The robot the simulator ran: every recorded params file merged in order (the
+    scenario overlay sets the rig, e.g. ``planar`` for bbh2_planar_landing)."""
+    from bbh_core.params import is_robot_key
+    values = {k: v for k, v in _node_values(params_path, 'bbh_sim').items() if is_robot_key(k)}
+    return RobotParams.from_values(values, source=str(params_path.parent))
+
+
 def _is_square_wave_run(path: pathlib.Path) -> bool:
     """Whether the recorded params ran the modal controller on a square-wave demand
     (``bbh2_square_wave``): what ``--kind auto`` analyses as tracking."""
@@ -271,6 +279,7 @@ def _score_dict(score) -> dict[str, Any]:
             'worst_touchdown_error_s': worst(score.touchdown_errors_s),
             'lift_offs': int(len(score.lift_off_errors_s)),
             'worst_lift_off_error_s': worst(score.lift_off_errors_s),
+            'worst_lift_off_spring_return_error_s': worst(score.lift_off_return_errors_s),
             'false_events': int(score.false_events), 'missed_events': int(score.missed_events),
             'worst_apex_relative_error': worst(score.apex_relative_errors),
             'worst_touchdown_velocity_error_m_s': worst(score.touchdown_velocity_errors_m_s),
@@ -301,7 +310,7 @@ def _run_hopping(args: argparse.Namespace, path: pathlib.Path,
         params_path = _find_params(path)
         if params_path is not None:
             try:
-                robot = load_robot(params_path)
+                robot = _recorded_robot(params_path)
             except (ParamsError, ParamsFileError) as exc:
                 raise AnalyseError(f'{params_path}: {exc}') from None
             rig = robot.rig.kind
@@ -358,6 +367,8 @@ def _run_hopping(args: argparse.Namespace, path: pathlib.Path,
             f'  {score["touchdowns"]} touchdowns, worst {ms(score["worst_touchdown_error_s"])} ms; '
             f'{score["lift_offs"]} lift-offs, worst {ms(score["worst_lift_off_error_s"])} ms '
             f'(within 5 ms); false {score["false_events"]}, missed {score["missed_events"]}',
+            f'  lift-offs against the true spring\'s return to natural length: worst '
+            f'{ms(score["worst_lift_off_spring_return_error_s"])} ms',
             f'  apex height worst {fmt(score["worst_apex_relative_error"], 100, 1)} % (10 %); '
             + (f'forward velocity at touchdown worst '
                f'{fmt(score["worst_touchdown_velocity_error_m_s"], 1, 3)} m/s (0.03 m/s)'
@@ -388,7 +399,7 @@ def _run_tracking(args: argparse.Namespace, path: pathlib.Path,
         raise AnalyseError(f'{params_path}: --kind tracking analyses the modal controller\'s '
                            f'average leg position; the controller was {ctrl.get("controller")!r}')
     try:
-        robot = load_robot(params_path)
+        robot = _recorded_robot(params_path)
     except (ParamsError, ParamsFileError) as exc:
         raise AnalyseError(f'{params_path}: {exc}') from None
     joints = tuple(ctrl['modal.leg_actuators'])
@@ -458,7 +469,7 @@ def _run(args: argparse.Namespace) -> int:
     robot = None
     if params_path is not None:
         try:
-            robot = load_robot(params_path)
+            robot = _recorded_robot(params_path)
         except (ParamsError, ParamsFileError) as exc:
             raise AnalyseError(f'{params_path}: {exc}') from None
     if args.piston_area_m2 is not None:

@@ -218,7 +218,9 @@ def landing_metrics(bag: pathlib.Path, body_com_m) -> dict[str, Any]:
     its stance; the truth is the CoG velocity at the nearest true (debounced)
     touchdown.  Keys: ``landings`` (list of ``touchdown_time_s``,
     ``estimate_m_s``, ``truth_m_s``, ``error_m_s``), ``touchdown_errors_s``,
-    ``lift_off_errors_s``, ``false_events``, ``missed_events``,
+    ``lift_off_errors_s``, ``lift_off_return_errors_s`` and ``lift_off_spring_m`` (per
+    lift-off: against the true spring's return to natural length, and the true l_s at the
+    flagged lift-off), ``false_events``, ``missed_events``,
     ``pitch_rms_error_rad`` (the estimator's IMU pitch against truth).
     """
     from bbh_core.analysis.estimation import (CONTACT_CHATTER_S, MATCH_WINDOW_S,
@@ -243,6 +245,8 @@ def landing_metrics(bag: pathlib.Path, body_com_m) -> dict[str, Any]:
     return {'landings': landings,
             'touchdown_errors_s': score.touchdown_errors_s.tolist(),
             'lift_off_errors_s': score.lift_off_errors_s.tolist(),
+            'lift_off_return_errors_s': score.lift_off_return_errors_s.tolist(),
+            'lift_off_spring_m': score.lift_off_spring_m.tolist(),
             'false_events': score.false_events, 'missed_events': score.missed_events,
             'spring_rms_error_m': _finite(score.spring_rms_error_m),
             'pitch_rms_error_rad': _finite(float(np.sqrt(np.mean(

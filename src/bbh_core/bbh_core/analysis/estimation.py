@@ -8,6 +8,11 @@ controller fed by the estimator, and scores the estimate:
 * l_s RMS error (target < 0.3 mm);
 * touchdown / lift-off timing against the plant's contact flags (target
   within 5 ms), missed and false events (target none);
+* each lift-off also against the instant the true spring returns to its
+  natural length, and the true l_s at the flagged lift-off.  A foot that
+  leaves the ground with its spring loaded springs back freely (BBH2 planar
+  landing at 0.24 m/s: 7 mm, 5.9 ms on the full model); the estimator,
+  which sees only l_s, dates that return, not the flag;
 * apex height g T_f²/8 against the body's apex above the mean of its
   lift-off and touchdown heights (target within 10 %);
 * forward velocity at touchdown against ``body_velocity[0]`` (target within
@@ -24,7 +29,7 @@ at ``sensors.pot_volts_per_m``, Tables 3.6/3.10), heel encoder in counts of
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -72,6 +77,10 @@ class EstimatorScore:
     false_events: int
     apex_relative_errors: np.ndarray
     touchdown_velocity_errors_m_s: np.ndarray
+    #: per entry of ``lift_off_errors_s``: estimate minus the true spring's return to l_s <= 0
+    #: after the flagged lift-off [s], and the true l_s at the flagged lift-off [m]
+    lift_off_return_errors_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    lift_off_spring_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def meets_targets(self) -> dict[str, bool]:
         """Each validation target of issue 4 (empty error lists count as met)."""
@@ -79,6 +88,8 @@ class EstimatorScore:
         return {'spring_rms_below_0.3mm': self.spring_rms_error_m < 0.3e-3,
                 'events_within_5ms': max(mx(self.touchdown_errors_s),
                                          mx(self.lift_off_errors_s)) <= 5e-3,
+                'lift_offs_within_5ms_of_spring_return':
+                    mx(self.lift_off_return_errors_s) <= 5e-3,
                 'no_false_or_missed_events': self.false_events == 0 and
                 self.missed_events == 0,
                 'apex_within_10pct': mx(self.apex_relative_errors) <= 0.10,
@@ -86,16 +97,36 @@ class EstimatorScore:
 
 
 def _match(true_t: np.ndarray, est_t: np.ndarray):
-    """Nearest-neighbour matching within MATCH_WINDOW_S: (errors, missed, false)."""
-    errors, used = [], set()
-    for t in true_t:
+    """Nearest-neighbour matching within MATCH_WINDOW_S: (errors, missed, false, pairs).
+
+    ``pairs``: (index into true_t, index into est_t) of each error, in order.
+    """
+    errors, used, pairs = [], set(), []
+    for i, t in enumerate(true_t):
         if len(est_t) == 0:
             break
         j = int(np.argmin(np.abs(est_t - t)))
         if abs(est_t[j] - t) <= MATCH_WINDOW_S and j not in used:
             used.add(j)
             errors.append(est_t[j] - t)
-    return np.array(errors), len(true_t) - len(errors), len(est_t) - len(used)
+            pairs.append((i, j))
+    return np.array(errors), len(true_t) - len(errors), len(est_t) - len(used), pairs
+
+
+def spring_return_time(time_s: np.ndarray, spring_m: np.ndarray, after_s: float) -> float:
+    """First instant at or after ``after_s`` [s] at which ``spring_m`` (n,) [m] is <= 0.
+
+    Linear interpolation between samples of ``time_s`` (n,) [s]; NaN if it never returns.
+    """
+    i = int(np.searchsorted(time_s, after_s))
+    back = np.nonzero(spring_m[i:] <= 0.0)[0]
+    if not len(back):
+        return math.nan
+    j = i + int(back[0])
+    if j == 0 or j == i:
+        return float(time_s[j])
+    y0, y1 = float(spring_m[j - 1]), float(spring_m[j])
+    return float(time_s[j - 1] + y0 * (time_s[j] - time_s[j - 1]) / (y0 - y1))
 
 
 def run_and_score(plant, robot, estimator, controller, duration_s: float,
@@ -153,7 +184,7 @@ def score_log(arr: dict, events, settle_s: float) -> EstimatorScore:
     t = arr['time_s']
     keep = t >= settle_s
     err = arr['spring_est_m'][keep] - arr['spring_true_m'][keep]
-    td_e, lo_e, apex_e, vel_e = [], [], [], []
+    td_e, lo_e, apex_e, vel_e, ret_e, lo_ls = [], [], [], [], [], []
     missed = false = 0
     yb, vx = arr['body_height_m'], arr['body_vx_m_s']
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
@@ -171,11 +202,16 @@ def score_log(arr: dict, events, settle_s: float) -> EstimatorScore:
         evs = [e for e in events if e.leg == leg and settle_s <= e.time_s <= end]
         td_est = np.array([e.time_s for e in evs if e.kind == 'touchdown'])
         lo_est = np.array([e.time_s for e in evs if e.kind == 'lift_off'])
+        ls_true = arr['spring_true_m'][:, leg]
         for true_t, est_t, sink in ((td_true, td_est, td_e), (lo_true, lo_est, lo_e)):
-            e, m, f = _match(true_t, est_t)
+            e, m, f, pairs = _match(true_t, est_t)
             sink.extend(e.tolist())
             missed += m
             false += f
+            if sink is lo_e:
+                for i, j in pairs:
+                    ret_e.append(est_t[j] - spring_return_time(t, ls_true, true_t[i]))
+                    lo_ls.append(float(np.interp(true_t[i], t, ls_true)))
         for e in evs:
             if e.kind == 'touchdown' and math.isfinite(e.apex_height_m):
                 before = lo_all[lo_all < e.time_s + MATCH_WINDOW_S]
@@ -197,4 +233,4 @@ def score_log(arr: dict, events, settle_s: float) -> EstimatorScore:
     return EstimatorScore(float(np.sqrt(np.mean(err ** 2))) if err.size else math.nan,
                           float(np.max(np.abs(err))) if err.size else math.nan,
                           np.array(td_e), np.array(lo_e), missed, false, np.array(apex_e),
-                          np.array(vel_e))
+                          np.array(vel_e), np.array(ret_e), np.array(lo_ls))
