@@ -341,11 +341,15 @@ def landing_summary(out: dict) -> str:
     """Readable summary of a landing scenario: forward velocity at each scored touchdown."""
     lines = [f'{out["scenario"]}: {out["description"]}',
              f'  {"run":<34} {"leg":>3} {"touchdown [s]":>13} {"estimate":>9} {"truth":>9} '
-             f'{"error [m/s]":>11}  events: false/missed, worst timing [ms]']
+             f'{"error [m/s]":>11}  events: false/missed, worst touchdown / lift-off against '
+             f'the flag / against the spring\'s return [ms]']
+
+    def worst_ms(errors):
+        return f'{1e3 * max(abs(x) for x in errors):.1f}' if errors else '-'
     for r in out['runs']:
-        timing = [abs(x) for x in r['touchdown_errors_s'] + r['lift_off_errors_s']]
-        ev = f'{r["false_events"]}/{r["missed_events"]}, ' + \
-            (f'{1e3 * max(timing):.1f}' if timing else '-')
+        ev = (f'{r["false_events"]}/{r["missed_events"]}, {worst_ms(r["touchdown_errors_s"])} / '
+              f'{worst_ms(r["lift_off_errors_s"])} / '
+              f'{worst_ms(r.get("lift_off_return_errors_s", []))}')
         rows = r['landings'] or [None]
         for i, x in enumerate(rows):
             label = r['label'] if i == 0 else ''

@@ -86,3 +86,20 @@ def test_in_process_refuses_graph_only_scenarios(capsys, monkeypatch):
     assert 'bbh1_bench' in err and 'runs only through the ROS graph' in err
     with pytest.raises(scenarios.ScenarioError, match='no in-process loop'):
         scenario_runner.in_process_loop(scenarios.load(REPO, 'bbh1_bench'))
+
+
+def test_landing_summary_gives_lift_offs_against_the_flag_and_the_spring_return():
+    from bbh_tools.scenario_runner import landing_summary
+    run = {'label': 'v_0.24', 'landings': [{'leg': 0, 'touchdown_time_s': 0.032,
+                                             'estimate_m_s': 0.249, 'truth_m_s': 0.24,
+                                             'error_m_s': 0.009}],
+           'touchdown_errors_s': [4.75e-3, -1e-3], 'lift_off_errors_s': [5.84e-3, 2e-3],
+           'lift_off_return_errors_s': [-0.05e-3, -0.2e-3], 'false_events': 0,
+           'missed_events': 0}
+    text = landing_summary({'scenario': 'bbh2_planar_landing', 'description': 'd',
+                            'runs': [run], 'max_velocity_error_m_s': 0.009})
+    assert '0/0, 4.8 / 5.8 / 0.2' in text, text
+    run['lift_off_return_errors_s'] = []
+    assert '0/0, 4.8 / 5.8 / -' in landing_summary({'scenario': 's', 'description': 'd',
+                                                    'runs': [run],
+                                                    'max_velocity_error_m_s': 0.009})
