@@ -120,3 +120,6 @@ def test_analyse_scores_the_recorded_rig_and_both_lift_off_truths(landing, capsy
         max(abs(e) for e in m['lift_off_errors_s']), abs=1e-12)
     assert score['worst_lift_off_spring_return_error_s'] == pytest.approx(
         max(abs(e) for e in m['lift_off_return_errors_s']), abs=1e-12)
+    assert out['runs'] == 1 and out['run'] == 1
+    assert analyse_cli.main([str(landing[1][0.24]['bag']), '--no-plot', '--run', '2']) == 2
+    assert 'run 2: the recording holds 1 run(s)' in capsys.readouterr().err

@@ -3,7 +3,7 @@
 Usage::
 
     analyse BAG_OR_RECORDING [--json] [--plot OUT.png | --no-plot]
-            [--kind auto|bench|hopping|tracking] [--start-s T]
+            [--kind auto|bench|hopping|tracking] [--start-s T] [--run K]
             [--source measured|truth] [--piston-area-m2 A]
 
 ``--kind auto`` (default) picks ``tracking`` when the recorded params ran the
@@ -11,7 +11,7 @@ modal controller on a square-wave demand, else ``hopping`` when the recording
 holds the estimator's ``/bbh/estimation/hopper_state`` (the BBH2 scenarios),
 else ``bench``.  A recording across simulator resets holds several runs (sim time
 goes back to 0 at each): both kinds analyse the last one and report how many
-there were (``runs``).
+there were (``runs``); ``--run K`` analyses run K instead (1-based).
 
 **hopping** (thesis §5.2.3, Fig 5.16; issue 4's estimator validation): from
 ``--start-s`` [s] of sim time on, hop frequency, spring-displacement
@@ -222,6 +222,21 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _run_number(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not an integer: {text!r}') from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f'runs count from 1, got {text!r}')
+    return value
+
+
+def _runs_line(runs: int, run: int) -> str:
+    """The summary line naming the run analysed, for a recording of more than one run."""
+    return f'run {run} of {runs} in the recording (simulator resets)'
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog='analyse',
@@ -238,6 +253,9 @@ def _parser() -> argparse.ArgumentParser:
                    help='hopping, tracking: metrics from this sim time on [s] (default 0; the '
                         'scenarios use their analysis_start_s, e.g. 8 s for bbh2_self_excited, '
                         '4 s for bbh2_square_wave)')
+    p.add_argument('--run', type=_run_number, default=None, metavar='K',
+                   help='the run to analyse in a recording across simulator resets (1-based; '
+                        'default: the last)')
     p.add_argument('--json', action='store_true', help='print one JSON object instead of text')
     plot = p.add_mutually_exclusive_group()
     plot.add_argument('--plot', metavar='OUT.png', help='plot path (default: '
@@ -295,7 +313,7 @@ def _run_hopping(args: argparse.Namespace, path: pathlib.Path,
         raise AnalyseError(f'--start-s must be finite and >= 0, got {args.start_s}')
     bag = _bag_module()
     try:
-        series = hopping_series(path)
+        series = hopping_series(path, args.run)
         has_truth = _has_topic(bag, path, BODY_TRUTH_TOPIC)
     except bag.BagError as exc:
         raise AnalyseError(f'cannot read {str(path)!r}: {exc}') from None
@@ -317,7 +335,7 @@ def _run_hopping(args: argparse.Namespace, path: pathlib.Path,
             if robot.mechanism is not None:
                 cx, cy = robot.mechanism.bodies[0].com_m
                 com = (float(cx), float(cy))
-        score = _score_dict(estimator_score(path, args.start_s, com))
+        score = _score_dict(estimator_score(path, args.start_s, com, args.run))
         if rig != 'planar':
             # issue 4 scores the forward velocity on the planar rig only: elsewhere the body
             # cannot move forward while the feet may slide, and no-slip (§5.3.2) does not hold
@@ -336,7 +354,7 @@ def _run_hopping(args: argparse.Namespace, path: pathlib.Path,
         except OSError as exc:
             raise AnalyseError(f'cannot write plot {str(plot_path)!r}: {exc}') from None
     out = {'kind': 'hopping', 'bag': str(path), 'rig': rig, 'runs': series.runs,
-           'start_s': args.start_s,
+           'run': series.run, 'start_s': args.start_s,
            'end_s': float(series.time_s[-1]), **metrics, 'estimator_score': score,
            'plot': str(plot_path) if plot_path is not None else None}
     if args.json:
@@ -348,8 +366,7 @@ def _run_hopping(args: argparse.Namespace, path: pathlib.Path,
     truth = metrics.get('truth') or {}
     lines = [f'recording: {path}']
     if series.runs > 1:
-        lines.append(f'{series.runs} runs in the recording (simulator resets): '
-                     'analysing the last')
+        lines.append(_runs_line(series.runs, series.run))
     lines += [f'window: {args.start_s:g} s to {series.time_s[-1]:.3f} s of sim time '
               f'({metrics["periods"]} periods)',
               f'{"":24} {"estimator":>10} {"simulator":>10}',
@@ -407,7 +424,7 @@ def _run_tracking(args: argparse.Namespace, path: pathlib.Path,
                                    robot.control_period_s)
     bag = _bag_module()
     try:
-        series = tracking_series(path, joints)
+        series = tracking_series(path, joints, args.run)
     except bag.BagError as exc:
         raise AnalyseError(f'cannot read {str(path)!r}: {exc}') from None
     metrics = tracking_metrics(series, args.start_s, n_avg)
@@ -429,7 +446,7 @@ def _run_tracking(args: argparse.Namespace, path: pathlib.Path,
         return 0
     lines = [f'recording: {path}']
     if series.runs > 1:
-        lines.append(f'runs: {series.runs} (simulator resets): analysing the last')
+        lines.append(_runs_line(series.runs, series.run))
     lines += [f'output: mean of {", ".join(joints)} against the modal average-position demand, '
               f'dither {out["dither_amplitude"]} of the valve drive',
               f'tracking error: {1e3 * metrics["tracking_error_m"]:.3f} mm (averaged over '
@@ -480,12 +497,13 @@ def _run(args: argparse.Namespace) -> int:
         raise AnalyseError(f'no {PARAMS_FILE_NAME} in {str(recording_dir)!r} or its parent '
                            'to take the piston area from; pass --piston-area-m2')
 
-    from bbh_tools.scenario_analysis import last_run
-    runs = 1                     # a recording with sim resets: analyse its last run
+    from bbh_tools.scenario_analysis import select_run
+    runs = 1                     # a recording with sim resets: analyse run --run (the last)
     for topic in (REFERENCE_TOPIC, state_topic):
         if data.get(topic):
-            data[topic], n = last_run(data[topic])
+            data[topic], n = select_run(data[topic], args.run)
             runs = max(runs, n)
+    run = runs if args.run is None else args.run
     ref_ns, demand_ref = _topic_series(data, REFERENCE_TOPIC, ['position[0]'])
     if args.source == 'measured':
         fields = ['joints.position[0]', 'pressures[0].fluid_pressure']
@@ -523,7 +541,7 @@ def _run(args: argparse.Namespace) -> int:
         out = metrics.to_dict()
         out.update({
             'bag': str(path), 'source': args.source, 'state_topic': state_topic,
-            'runs': runs, 'counts': counts, 'start_stamp_ns': int(t_ns[0]),
+            'runs': runs, 'run': run, 'counts': counts, 'start_stamp_ns': int(t_ns[0]),
             'duration_s': float(t_s[-1]), 'piston_area_m2': area,
             'params_file': str(params_path) if params_path is not None else None,
             'plot': str(plot_path) if plot_path is not None else None,
@@ -542,7 +560,7 @@ def _run(args: argparse.Namespace) -> int:
         from bbh_tools.bench_report import format_summary
         extra: dict[str, Any] = {
             'recording': str(path),
-            **({'runs': f'{runs} (simulator resets): analysing the last'} if runs > 1 else {}),
+            **({'runs': _runs_line(runs, run)} if runs > 1 else {}),
             'source': f'{args.source} ({state_topic})',
             'samples': f'{t_s.shape[0]} over {t_s[-1]:.3f} s '
                        f'(first {args.settle_s:g} s excluded)',

@@ -37,7 +37,8 @@ class HoppingSeries:
     spring_displacement_m: np.ndarray
     truth_spring_extension_m: np.ndarray
     in_contact: np.ndarray
-    runs: int = 1                   # runs in the recording (1 + sim resets); these are the last
+    runs: int = 1                   # runs in the recording (1 + sim resets)
+    run: int = 1                    # the run these samples are from (1-based)
 
 
 def _stamp_s(msg) -> float:
@@ -48,8 +49,13 @@ def _stamp_ns(msg) -> int:
     return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
 
 
-def last_run(messages: list) -> tuple[list, int]:
-    """The messages of one topic after the last simulator reset, and how many runs there were.
+class RunNotFoundError(ValueError):
+    """The run asked for is not in the recording (``run`` is 1-based)."""
+
+
+def select_run(messages: list, run: int | None = None) -> tuple[list, int]:
+    """The messages of one topic in run ``run`` (1-based; None: the last), and how many runs
+    there were.
 
     ``messages``: ``[(timestamp_ns, msg), ...]`` in recorded order
     (:func:`bbh_tools.bag.read_recording`), each ``msg`` with a header stamped in
@@ -57,35 +63,50 @@ def last_run(messages: list) -> tuple[list, int]:
     header stamp is earlier than the one before it.  (Keyed by period alone,
     the periods after a reset replaced the same periods before it and the
     rest of the earlier run stayed: two runs mixed without a word.)
+
+    :raises RunNotFoundError: when ``run`` is not between 1 and the number of runs.
     """
-    start, runs, prev = 0, 1, -1
+    starts, prev = [0], -1
     for i, (_, msg) in enumerate(messages):
         t = _stamp_ns(msg)
         if t < prev:
-            start, runs = i, runs + 1
+            starts.append(i)
         prev = t
-    return messages[start:], runs
+    runs = len(starts)
+    if run is None:
+        run = runs
+    if not 1 <= run <= runs:
+        raise RunNotFoundError(f'run {run}: the recording holds {runs} run(s) '
+                               f'(1 + simulator resets)')
+    end = starts[run] if run < runs else len(messages)
+    return messages[starts[run - 1]:end], runs
 
 
-def _last_per_period(messages) -> dict[int, Any]:
-    """period_index -> last message of that period in the last run (:func:`last_run`; the
+def last_run(messages: list) -> tuple[list, int]:
+    """:func:`select_run` of the last run."""
+    return select_run(messages, None)
+
+
+def _last_per_period(messages, run: int | None = None) -> dict[int, Any]:
+    """period_index -> last message of that period in run ``run`` (:func:`select_run`; the
     start-up handshake may repeat period 0)."""
-    return {int(m.period_index): m for _, m in last_run(messages)[0]}
+    return {int(m.period_index): m for _, m in select_run(messages, run)[0]}
 
 
-def hopping_series(bag: pathlib.Path) -> HoppingSeries:
-    """Read the estimator and truth spring signals of a recording (its last run,
-    :func:`last_run`; ``runs`` says how many it holds).
+def hopping_series(bag: pathlib.Path, run: int | None = None) -> HoppingSeries:
+    """Read the estimator and truth spring signals of one run of a recording (1-based; None:
+    the last, :func:`select_run`; ``runs`` says how many it holds).
 
     :raises ValueError: when the recording has no HopperState messages.
+    :raises RunNotFoundError: when it has no run ``run``.
     """
     from .bag import read_recording
     data = read_recording(bag, topics=[TOPIC_HOPPER, TOPIC_BODY])
-    runs = last_run(data[TOPIC_HOPPER])[1]
-    est = _last_per_period(data[TOPIC_HOPPER])
-    if not est:
+    if not data[TOPIC_HOPPER]:
         raise ValueError(f'{bag}: no {TOPIC_HOPPER} messages recorded')
-    truth = _last_per_period(data[TOPIC_BODY])
+    runs = select_run(data[TOPIC_HOPPER], run)[1]
+    est = _last_per_period(data[TOPIC_HOPPER], run)
+    truth = _last_per_period(data[TOPIC_BODY], run) if data[TOPIC_BODY] else {}
     ks = sorted(est)
     n_legs = len(est[ks[0]].spring_displacement_m)
     t = np.array([_stamp_s(est[k]) for k in ks])
@@ -97,7 +118,8 @@ def hopping_series(bag: pathlib.Path) -> HoppingSeries:
         if b is not None and len(b.spring_extension_m) == n_legs:
             ls_true[i] = b.spring_extension_m
             contact[i] = np.asarray(b.in_contact, dtype=bool)
-    return HoppingSeries(t, ls.reshape(len(ks), n_legs), ls_true, contact, runs)
+    return HoppingSeries(t, ls.reshape(len(ks), n_legs), ls_true, contact, runs,
+                         runs if run is None else run)
 
 
 def _finite(x: float) -> float | None:
@@ -165,7 +187,7 @@ def plot_spring_displacement(runs: list[tuple[str, HoppingSeries]], path: pathli
     plt.close(fig)
 
 
-def _estimator_log(bag: pathlib.Path, body_com_m=(0.0, 0.0)):
+def _estimator_log(bag: pathlib.Path, body_com_m=(0.0, 0.0), run: int | None = None):
     """Per-period arrays of the estimate and the truth in a recording, and its HopEvents.
 
     ``body_vx_m_s`` is the forward velocity of the body CoG (what the estimator
@@ -174,8 +196,8 @@ def _estimator_log(bag: pathlib.Path, body_com_m=(0.0, 0.0)):
     """
     from .bag import read_recording
     data = read_recording(bag, topics=[TOPIC_HOPPER, TOPIC_BODY])
-    est = _last_per_period(data[TOPIC_HOPPER])
-    truth = _last_per_period(data[TOPIC_BODY])
+    est = _last_per_period(data[TOPIC_HOPPER], run)
+    truth = _last_per_period(data[TOPIC_BODY], run)
     ks = [k for k in sorted(est) if k in truth]
     if not ks:
         raise ValueError(f'{bag}: no periods with both {TOPIC_HOPPER} and {TOPIC_BODY}')
@@ -195,8 +217,10 @@ def _estimator_log(bag: pathlib.Path, body_com_m=(0.0, 0.0)):
     return arr, [e for k in ks for e in est[k].events]
 
 
-def estimator_score(bag: pathlib.Path, start_s: float, body_com_m=(0.0, 0.0)):
-    """Score the recorded estimate against the simulator's ground truth from ``start_s`` [s].
+def estimator_score(bag: pathlib.Path, start_s: float, body_com_m=(0.0, 0.0),
+                    run: int | None = None):
+    """Score the recorded estimate against the simulator's ground truth from ``start_s`` [s]
+    in run ``run`` of the recording (1-based; None: the last).
 
     Reads the estimator's HopperState (l_s and its HopEvents) and the
     simulator's BodyTruth (spring extension, contact flags, body height and
@@ -207,7 +231,7 @@ def estimator_score(bag: pathlib.Path, start_s: float, body_com_m=(0.0, 0.0)):
     :raises ValueError: when the recording lacks either topic.
     """
     from bbh_core.analysis.estimation import score_log
-    arr, events = _estimator_log(bag, body_com_m)
+    arr, events = _estimator_log(bag, body_com_m, run)
     return score_log(arr, events, start_s)
 
 
@@ -272,10 +296,12 @@ class TrackingSeries:
     position_m: np.ndarray
     joints: tuple[str, ...]
     runs: int = 1
+    run: int = 1                    # the run these samples are from (1-based)
 
 
-def tracking_series(bag: pathlib.Path, joints) -> TrackingSeries:
-    """Demand and measured output of a recording's last run, joined on the period stamp.
+def tracking_series(bag: pathlib.Path, joints, run: int | None = None) -> TrackingSeries:
+    """Demand and measured output of run ``run`` of a recording (1-based; None: the last),
+    joined on the period stamp.
 
     The reference is one ``average_position`` (the modal controller) or one demand per
     actuator (then the first of ``joints`` is used).
@@ -285,8 +311,11 @@ def tracking_series(bag: pathlib.Path, joints) -> TrackingSeries:
     from .bag import read_recording
     joints = tuple(joints)
     data = read_recording(bag, topics=[TOPIC_HW_STATE, TOPIC_REFERENCE])
-    refs, runs = last_run(data[TOPIC_REFERENCE])
-    states, _ = last_run(data[TOPIC_HW_STATE])
+    if not data[TOPIC_REFERENCE] or not data[TOPIC_HW_STATE]:
+        raise ValueError(f'{bag}: needs {TOPIC_REFERENCE} and {TOPIC_HW_STATE} messages, got '
+                         f'{len(data[TOPIC_REFERENCE])} and {len(data[TOPIC_HW_STATE])}')
+    refs, runs = select_run(data[TOPIC_REFERENCE], run)
+    states, _ = select_run(data[TOPIC_HW_STATE], run)
     if not refs or not states:
         raise ValueError(f'{bag}: needs {TOPIC_REFERENCE} and {TOPIC_HW_STATE} messages, got '
                          f'{len(refs)} and {len(states)}')
@@ -311,7 +340,8 @@ def tracking_series(bag: pathlib.Path, joints) -> TrackingSeries:
         raise ValueError(f'{bag}: fewer than 2 periods carry both a reference and a state')
     return TrackingSeries(np.array(stamps, dtype=float) * 1e-9,
                           np.array([demand[s] for s in stamps]),
-                          np.array([position[s] for s in stamps]), joints, runs)
+                          np.array([position[s] for s in stamps]), joints, runs,
+                          runs if run is None else run)
 
 
 def tracking_metrics(series: TrackingSeries, start_s: float, averaging_samples: int
@@ -322,6 +352,7 @@ def tracking_metrics(series: TrackingSeries, start_s: float, averaging_samples: 
     m = analyse_tracking(series.time_s, series.demand_m, series.position_m, start_s,
                          averaging_samples)
     return {**m.to_dict(), 'output_joints': list(series.joints), 'runs': series.runs,
+            'run': series.run,
             'periods': int(series.time_s.shape[0])}
 
 

@@ -213,7 +213,25 @@ def test_a_recording_with_a_sim_reset_is_analysed_on_its_last_run(rec, data, ins
     assert result['stall_count'] == 1
     assert result['stalls'][0]['friction_estimate_n'] == pytest.approx(105.0, rel=0.02)
     assert main([str(rec), '--no-plot']) == 0
-    assert '2 (simulator resets): analysing the last' in capsys.readouterr().out
+    assert 'run 2 of 2 in the recording (simulator resets)' in capsys.readouterr().out
+
+
+def test_run_picks_one_run_of_a_recording_with_a_sim_reset(rec, data, install, capsys):
+    """--run 1: the 300 N run before the reset; a run the recording does not hold, or a run
+    number below 1, is an error naming it (exit 2)."""
+    other = recording(friction_n=300.0)
+    install(FakeBag({topic: other[topic] + data[topic] for topic in data}))
+    assert main([str(rec), '--json', '--no-plot', '--run', '1']) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result['runs'] == 2 and result['run'] == 1
+    assert result['counts']['/bbh/hw/state'] == 2000              # that run's samples only
+    assert result['stalls'][0]['friction_estimate_n'] == pytest.approx(300.0, rel=0.02)
+    assert main([str(rec), '--no-plot', '--run', '1']) == 0
+    assert 'run 1 of 2 in the recording (simulator resets)' in capsys.readouterr().out
+    assert main([str(rec), '--no-plot', '--run', '3']) == 2
+    assert 'run 3: the recording holds 2 run(s)' in capsys.readouterr().err
+    assert main([str(rec), '--no-plot', '--run', '0']) == 2
+    assert 'runs count from 1' in capsys.readouterr().err
 
 
 def test_truth_source_uses_plant_state(rec, data, install, capsys, tmp_path):

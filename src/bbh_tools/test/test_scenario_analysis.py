@@ -27,3 +27,20 @@ def test_last_run_starts_after_the_last_reset_and_keeps_the_handshake():
     assert last_run(messages[:len(first)])[1] == 1
     assert last_run([]) == ([], 1)
     assert np.isclose(per_period[699].header.stamp.nanosec, 699e6)
+
+
+def test_select_run_gives_each_run_and_names_a_missing_one():
+    import pytest
+    from bbh_tools.scenario_analysis import RunNotFoundError, select_run
+    runs = [[_msg(0, r)] * 2 + [_msg(k, r) for k in range(1, n)]
+            for r, n in ((1.0, 300), (2.0, 500), (3.0, 200))]
+    messages = [(i, m) for i, m in enumerate(sum(runs, []))]
+    for number, expected in enumerate(runs, start=1):
+        got, total = select_run(messages, number)
+        assert total == 3 and [m for _, m in got] == expected
+    assert select_run(messages, None)[0] == select_run(messages, 3)[0]
+    assert sorted(_last_per_period(messages, 2)) == list(range(500))
+    assert {m.value for m in _last_per_period(messages, 1).values()} == {1.0}
+    for bad in (0, 4):
+        with pytest.raises(RunNotFoundError, match=f'run {bad}: the recording holds 3 run'):
+            select_run(messages, bad)
