@@ -14,6 +14,7 @@ scenario:
     values: [0.0, 0.01, 0.02, 0.03]           # §5.2.3: S = 0 (Fig 5.17) and 0.01-0.03 (Fig 5.16)
   reference:
     hop_frequency_hz: {0.01: 2.25, 0.02: 2.15}   # §5.2.3: measured hopping frequencies
+  trends: [amplitude_rises, frequency_falls]  # §5.2.3: l_s falls as S is reduced; 2.25 Hz at S = 0.01, 2.15 Hz at 0.02
 overlay:
   bbh_sim:
     ros__parameters:

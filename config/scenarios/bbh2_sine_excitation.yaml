@@ -11,6 +11,7 @@ scenario:
   sweep:
     parameter: bbh_controller.sine_excitation.frequency_hz
     values: [1.0, 2.0, 3.0]                # §4.3.2: 1, 2 and 3 Hz
+  trends: [amplitude_rises]                 # Figs 4.13-4.15: l_s swings more towards the 3 Hz resonance
 overlay:
   bbh_sim:
     ros__parameters:

@@ -116,12 +116,12 @@ def run_hopping(sc: scenarios.Scenario, run_dir: pathlib.Path, domain: int, stor
         plot_spring_displacement(series, plot, sc.description,
                                  window_s=(sc.analysis_start_s - 1.0, sc.duration_s))
     out['plot'] = str(plot)
-    if sc.sweep_parameter and sc.analysis == 'hopping':
+    if sc.trends:
         vals = [r['value'] for r in runs]
-        out['trends'] = {
-            'amplitude_rises': _trend(vals, [r['spring_displacement_amplitude_m']
-                                             for r in runs], 1),
-            'frequency_falls': _trend(vals, [r['hop_frequency_hz'] for r in runs], -1)}
+        found = {'amplitude_rises': _trend(vals, [r['spring_displacement_amplitude_m']
+                                                  for r in runs], 1),
+                 'frequency_falls': _trend(vals, [r['hop_frequency_hz'] for r in runs], -1)}
+        out['trends'] = {name: found[name] for name in sc.trends}   # the thesis's, met or not
     return out
 
 
@@ -386,9 +386,12 @@ def summary(out: dict) -> str:
             f'{_fmt(t.get("spring_displacement_amplitude_m"), 1e3):>9} '
             f'{_fmt(r.get("estimator_rms_error_m"), 1e3, 3):>12}  {ref}')
     lines.append(f'  swept: {param}; metrics from t >= {out["analysis_start_s"]:g} s')
-    if 'trends' in out:
-        lines.append(f'  amplitude rises with the swept value: {out["trends"]["amplitude_rises"]}; '
-                     f'hop frequency falls: {out["trends"]["frequency_falls"]}')
+    if out.get('trends'):
+        said = {'amplitude_rises': 'l_s amplitude rises with the swept value',
+                'frequency_falls': 'hop frequency falls with it'}
+        lines.append('  thesis trends: ' + '; '.join(f'{said[k]}: {"met" if v else "not met"}'
+                                                    if v is not None else f'{said[k]}: -'
+                                                    for k, v in out['trends'].items()))
     if 'describing_function_threshold' in out:
         lines.append(f'  lift-off threshold (lift-off in half the cycles): full model '
                      f'{_fmt(out["lift_off_threshold"], 1, 4)} (estimator), '

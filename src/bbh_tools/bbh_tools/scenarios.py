@@ -13,6 +13,7 @@ A scenario file is YAML with two sections::
         parameter: bbh_controller.self_excited.saturation_limit
         values: [0.0, 0.01, 0.02, 0.03]
       reference: {hop_frequency_hz: {0.01: 2.25}}   # optional thesis figures per value
+      trends: [amplitude_rises, frequency_falls]    # optional: what the thesis reports along the sweep
     overlay:                                # ROS params YAML added after ``params``
       bbh_sim: {ros__parameters: {duration_s: 8.0}}
 
@@ -54,6 +55,9 @@ GRAPHS = {
 }
 RUNNERS = ('graph', 'in_process')
 ANALYSES = ('bench', 'hopping', 'landing', 'lift_off_threshold', 'tracking')
+#: trends a swept hopping scenario can check (``scenario.trends``): l_s amplitude rises with the
+#: swept value, hop frequency falls with it
+TRENDS = ('amplitude_rises', 'frequency_falls')
 #: Analyses the in-process runner (HopperLoop of the estimator_chain graph) can feed.
 IN_PROCESS_ANALYSES = ('hopping', 'lift_off_threshold', 'tracking')
 
@@ -77,6 +81,7 @@ class Scenario:
     sweep_parameter: str | None = None
     sweep_values: list[Any] = field(default_factory=list)
     reference: dict[str, dict[Any, float]] = field(default_factory=dict)
+    trends: list[str] = field(default_factory=list)   # TRENDS the thesis reports on the sweep
 
     def points(self) -> list[Any]:
         """The sweep values, or ``[None]`` for a single run."""
@@ -152,7 +157,7 @@ def load(root: pathlib.Path, name: str) -> Scenario:
                             f'got {sorted(doc)}')
     s = doc['scenario']
     known = {'description', 'params', 'runner', 'graph', 'analysis', 'analysis_start_s', 'sweep',
-             'reference'}
+             'reference', 'trends'}
     if not isinstance(s, dict) or set(s) - known:
         raise ScenarioError(f'{path}: unknown scenario keys {sorted(set(s) - known)}')
     params = _require(s, 'params', list, path)
@@ -191,6 +196,13 @@ def load(root: pathlib.Path, name: str) -> Scenario:
         if not isinstance(ref, dict) or not all(isinstance(v, dict) for v in ref.values()):
             raise ScenarioError(f'{path}: scenario.reference must map metric -> {{value: number}}')
         sc.reference = ref
+    if 'trends' in s:
+        trends = s['trends']
+        if not isinstance(trends, list) or not trends or set(trends) - set(TRENDS) or \
+                'sweep' not in s or analysis != 'hopping':
+            raise ScenarioError(f'{path}: scenario.trends must be a non-empty list of '
+                                f'{", ".join(TRENDS)} on a swept hopping scenario, got {trends!r}')
+        sc.trends = list(trends)
     try:
         sc.duration_s
     except KeyError:

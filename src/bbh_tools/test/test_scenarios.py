@@ -44,6 +44,11 @@ def test_sweep_value_reaches_the_node_and_nothing_else_changes():
      '  colour: red\n', 'colour'),
     ('scenario:\n  description: x\n  params: [config/bbh2.yaml]\n  analysis: landing\n'
      '  runner: in_process\n  graph: estimator_chain\n', 'scenario.runner'),
+    ('scenario:\n  description: x\n  params: [config/bbh2.yaml]\n  analysis: hopping\n'
+     '  sweep: {parameter: bbh_controller.x, values: [1]}\n  trends: [amplitude_falls]\n',
+     'scenario.trends'),
+    ('scenario:\n  description: x\n  params: [config/bbh2.yaml]\n  analysis: hopping\n'
+     '  trends: [amplitude_rises]\n', 'scenario.trends'),
 ])
 def test_bad_scenario_files_name_the_key(tmp_path, body, key):
     (tmp_path / 'config' / 'scenarios').mkdir(parents=True)
@@ -103,3 +108,22 @@ def test_landing_summary_gives_lift_offs_against_the_flag_and_the_spring_return(
     assert '0/0, 4.8 / 5.8 / -' in landing_summary({'scenario': 's', 'description': 'd',
                                                     'runs': [run],
                                                     'max_velocity_error_m_s': 0.009})
+
+
+def test_only_the_trends_the_thesis_reports_are_checked():
+    """§5.2.3 reports both along S; Figs 4.13-4.15 only the growing swing along the frequency
+    (a hop frequency that rises with the excitation frequency is not a failure)."""
+    from bbh_tools.scenario_runner import summary
+    assert scenarios.load(REPO, 'bbh2_self_excited').trends == ['amplitude_rises',
+                                                                'frequency_falls']
+    assert scenarios.load(REPO, 'bbh2_sine_excitation').trends == ['amplitude_rises']
+    assert scenarios.load(REPO, 'bbh2_square_wave').trends == []
+    run = {'label': 'f_1', 'hop_frequency_hz': 2.1, 'spring_displacement_amplitude_m': 3.8e-3,
+           'lift_off_fraction': 0.0}
+    out = {'scenario': 's', 'description': 'd', 'runs': [run], 'analysis_start_s': 4.0,
+           'plot': 'p.png', 'trends': {'amplitude_rises': True}}
+    text = summary(out)
+    assert 'thesis trends: l_s amplitude rises with the swept value: met' in text
+    assert 'frequency' not in text.split('thesis trends:')[1]
+    out['trends'] = {'amplitude_rises': False, 'frequency_falls': None}
+    assert 'rises with the swept value: not met; hop frequency falls with it: -' in summary(out)
