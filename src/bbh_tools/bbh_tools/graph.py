@@ -7,6 +7,7 @@ caller's ``ROS_DOMAIN_ID``.  No rclpy import.
 """
 from __future__ import annotations
 
+import fcntl
 import os
 import pathlib
 import shutil
@@ -67,6 +68,80 @@ def executable_path(install_dir: pathlib.Path, role: str) -> pathlib.Path:
     if not path.is_file() or not marker.is_file():
         raise GraphError(f'{pkg}/{exe} is not installed at {path} (run ./bbh build)')
     return path
+
+
+#: lock files of the ROS domains bbh graph runs hold on this machine (one per domain)
+DOMAIN_LOCK_DIR = pathlib.Path('/tmp')
+#: domains ``./bbh run`` / ``./bbh demo`` choose from when ROS_DOMAIN_ID is not set
+#: (the system tests use 71 and up)
+AUTO_DOMAINS = range(42, 70)
+
+
+class DomainBusyError(GraphError):
+    """Another bbh graph run on this machine holds the ROS domain."""
+
+
+class DomainReservation:
+    """A ROS domain held for one graph run: an exclusive ``flock`` on
+    ``DOMAIN_LOCK_DIR/bbh-ros-domain-<id>.lock`` until :meth:`release` (or the process
+    ends, which drops the lock with it).  Two lock-step graphs on one domain would answer
+    each other's periods; the lock keeps a second ``./bbh run`` off a domain in use.
+    """
+
+    def __init__(self, domain_id: int, fd: int):
+        self.domain_id, self._fd = domain_id, fd
+
+    def release(self) -> None:
+        if self._fd >= 0:
+            os.close(self._fd)
+            self._fd = -1
+
+    def __enter__(self) -> 'DomainReservation':
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+
+def _try_lock(domain_id: int, lock_dir: pathlib.Path) -> tuple[int, str]:
+    """(fd, '') with the domain's lock held, or (-1, what the holder wrote)."""
+    path = lock_dir / f'bbh-ros-domain-{domain_id}.lock'
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        holder = os.pread(fd, 200, 0).decode(errors='replace').strip()
+        os.close(fd)
+        return -1, holder
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, f'pid {os.getpid()}: {" ".join(sys.argv)[:150]}\n'.encode(), 0)
+    return fd, ''
+
+
+def reserve_domain(requested: int | None, lock_dir: pathlib.Path | None = None
+                   ) -> DomainReservation:
+    """Hold a ROS domain for a graph run: ``requested`` (the user's ROS_DOMAIN_ID) or, with
+    None, the first free one of :data:`AUTO_DOMAINS`.
+
+    :raises DomainBusyError: naming the domain and the process that holds it, or saying
+        that every automatic domain is taken.
+    """
+    lock_dir = DOMAIN_LOCK_DIR if lock_dir is None else lock_dir
+    if requested is not None:
+        if not 0 <= requested <= 232:
+            raise GraphError(f'ROS_DOMAIN_ID {requested} is outside 0..232')
+        fd, holder = _try_lock(requested, lock_dir)
+        if fd < 0:
+            raise DomainBusyError(f'ROS domain {requested} is in use by another bbh graph run '
+                                  f'({holder or "holder unknown"}); set ROS_DOMAIN_ID to '
+                                  f'another domain, or unset it to pick a free one')
+        return DomainReservation(requested, fd)
+    for domain_id in AUTO_DOMAINS:
+        fd, _ = _try_lock(domain_id, lock_dir)
+        if fd >= 0:
+            return DomainReservation(domain_id, fd)
+    raise DomainBusyError(f'every ROS domain {AUTO_DOMAINS.start}..{AUTO_DOMAINS.stop - 1} is '
+                          f'held by another bbh graph run; set ROS_DOMAIN_ID')
 
 
 def node_environment(domain_id: int) -> dict[str, str]:

@@ -23,7 +23,7 @@ import sys
 from typing import Any
 
 from . import analyse_cli, scenarios
-from .graph import GraphError, run_graph
+from .graph import GraphError, reserve_domain, run_graph
 
 ROOT = pathlib.Path(os.environ.get('BBH_ROOT', pathlib.Path.cwd()))
 DEMO = 'bbh2_self_excited'
@@ -72,7 +72,7 @@ def _references(sc: scenarios.Scenario, run: dict) -> dict:
     return out
 
 
-def run_hopping(sc: scenarios.Scenario, run_dir: pathlib.Path, domain: int, storage: str,
+def run_hopping(sc: scenarios.Scenario, run_dir: pathlib.Path, domain: int | None, storage: str,
                 in_process: bool = False, workers: int = 2,
                 install: pathlib.Path | None = None) -> dict:
     """Every sweep point of a ``hopping`` or ``lift_off_threshold`` scenario, analysed.
@@ -191,7 +191,7 @@ def tracking_series_in_process(sc: scenarios.Scenario, value: Any = None,
     return TrackingSeries(t, demand, position, joints)
 
 
-def run_tracking(sc: scenarios.Scenario, run_dir: pathlib.Path, domain: int, storage: str,
+def run_tracking(sc: scenarios.Scenario, run_dir: pathlib.Path, domain: int | None, storage: str,
                  in_process: bool = False) -> dict:
     """Each sweep point through the graph (or in-process): tracking error and dither ripple."""
     from .scenario_analysis import plot_tracking, tracking_metrics, tracking_series
@@ -428,7 +428,30 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     stamp = datetime.datetime.now(datetime.timezone.utc).strftime('%Y%m%dT%H%M%SZ')
     run_dir = args.out or ROOT / 'runs' / f'{name}-{stamp}'
-    domain = int(os.environ.get('ROS_DOMAIN_ID', '42'))
+    if (args.in_process or sc.runner == 'in_process') and sc.analysis in IN_PROCESS_ANALYSES:
+        return _run_scenario(args, sc, name, run_dir, None)          # no ROS: no domain
+    try:
+        reservation = reserve_domain(_requested_domain())
+    except GraphError as exc:
+        _say(f'error: {exc}')
+        return 2
+    with reservation:
+        return _run_scenario(args, sc, name, run_dir, reservation.domain_id)
+
+
+def _requested_domain() -> int | None:
+    """The user's ROS_DOMAIN_ID, or None when ``./bbh`` may choose (it exports the variable
+    with BBH_DOMAIN_CHOSEN=auto when the caller had not set it)."""
+    text = os.environ.get('ROS_DOMAIN_ID')
+    if text is None or os.environ.get('BBH_DOMAIN_CHOSEN') == 'auto':
+        return None
+    try:
+        return int(text)
+    except ValueError:
+        raise GraphError(f'ROS_DOMAIN_ID must be an integer, got {text!r}') from None
+
+
+def _run_scenario(args, sc, name: str, run_dir: pathlib.Path, domain: int | None) -> int:
     try:
         if sc.analysis == 'bench':
             _say(f'running {name} through the ROS graph (domain {domain}) -> {run_dir}')
