@@ -481,12 +481,21 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f'--executors: unknown executor {e!r} (choose from {EXECUTORS})')
     if not args.params.is_file():
         parser.error(f'--params: {args.params} does not exist')
+    from .graph import GraphError, reserve_domain
+    try:                               # a second bench on the domain would share its lock-step
+        reservation = reserve_domain(args.domain) if executors or args.realtime_s > 0 else None
+    except GraphError as exc:
+        print(f'[bbh] error: {exc}', file=sys.stderr)
+        return 2
     try:
         report = run(args.params, args.duration_s, args.graph_duration_s, executors,
                      args.domain, args.install, args.realtime_s, not args.no_hopping)
     except ValueError as exc:          # ParamsError, an unknown rig or controller
         print(f'[bbh] error: {exc}', file=sys.stderr)
         return 2
+    finally:
+        if reservation is not None:
+            reservation.release()
     print(json.dumps(report, indent=2) if args.json else format_report(report))
     failed = any('error' in g for g in report['graph']) or 'error' in report.get('realtime', {}) \
         or 'error' in report.get('in_process_hopping', {})

@@ -63,3 +63,13 @@ def test_executor_choice_is_one_environment_variable(monkeypatch):
     monkeypatch.setenv(ns.EXECUTOR_ENV, 'threads')
     with pytest.raises(ValueError, match="BBH_EXECUTOR='threads'"):
         ns.make_executor()
+
+
+def test_a_graph_bench_on_a_domain_another_run_holds_is_refused(capsys):
+    """Two lock-step graphs on one ROS domain would answer each other's periods."""
+    from bbh_tools.graph import reserve_domain
+    with reserve_domain(229):
+        code = bench.main(['--params', str(BBH1), '--executors', 'events', '--realtime-s', '0',
+                           '--domain', '229'])
+    assert code == 2
+    assert 'ROS domain 229 is in use by another bbh graph run' in capsys.readouterr().err
