@@ -31,8 +31,9 @@ in a compiled kernel the object's own method calls, so the loop can run:
   (:func:`sense_and_sample`), stage 6 as one (:func:`answer_volts`), the engaged
   self-excited controller as its kernel, the log as one (:func:`log_period`);
 * whole periods in compiled batches (:meth:`HopperLoop.advance`,
-  :func:`run_periods`) while the self-excited controller is engaged and no
-  switch or settling change is due; anything a kernel cannot word (a latched
+  :func:`run_periods`) while the self-excited controller is engaged, or the
+  modal loop runs (``modal`` on its demand, ``sine_excitation`` once engaged),
+  and no switch or settling change is due; anything a kernel cannot word (a latched
   fault's cause, an error) returns to Python at that period.
 
 All three give the same bits and can take over from each other at any period
@@ -49,7 +50,10 @@ import numpy as np
 from ._jit import njit
 from .control.base import control_input_from_estimate
 from .control.registry import ControllerSwitcher, clip_drive
+from .control.demand import demand_value
+from .control.modal import ModalController, modal_update
 from .control.self_excited import SelfExcitedController, self_excited_update
+from .control.sine_excitation import SineExcitationController
 from .daq import MeasuredState, SensorEmulator, _analog_inputs, _dac_outputs, _encoder_counts
 from .encoders import decode_counts
 from .estimation import HopperEstimator, PitchFilter, estimator_specs
@@ -150,15 +154,20 @@ def log_period(row, t_s, ystate, act_out, spring_out, foot_out, base_idx, base_f
 (I_DONE, I_CODE, I_DETAIL, I_REFUSALS) = range(4)
 # hip constants of run_periods(): crank points, mid length and angle, slope, fixed angle
 (H_BX, H_BY, H_RX, H_RY, H_LMID, H_PHIMID, H_SLOPE, H_FIXED_ANGLE) = range(8)
+# the controllers run_periods() runs: the engaged self-excited one (eqs 5-27..5-32), or the
+# modal loop (Fig 4.11) on a demand vector (modal's demand.*, the engaged sine of §4.3.2)
+(CK_SELF_EXCITED, CK_MODAL_DEMAND) = range(2)
 
 
 @njit
-def run_periods(n_max, k0, dt_s, sense, hip_index, hipc, est, legs, se_prm, se_st, modal_prm,
-                modal_st, raw_drive, clipped, drive, safety_state, stored_drive, watchdog_periods, edge_m,
+def run_periods(n_max, k0, dt_s, sense, hip_index, hipc, est, legs, ctrl_kind, se_prm, se_st,
+                modal_prm, modal_st, raw_drive, clipped, drive, safety_state, stored_drive, watchdog_periods, edge_m,
                 dither_amplitude_v, dither_hz, answer, plant, row0, logs, info) -> None:
-    """Up to ``n_max`` whole periods k0, k0 + 1, ... of :meth:`HopperLoop._step_fast` with
-    the engaged self-excited controller, in one compiled loop (the same kernels in the same
-    order).  Stops after a period that latched a fault (Python words the cause) and before
+    """Up to ``n_max`` whole periods k0, k0 + 1, ... of :meth:`HopperLoop._step_fast` in
+    one compiled loop (the same kernels in the same order).  ``ctrl_kind``
+    CK_SELF_EXCITED: the engaged self-excited controller, ``se_prm`` / ``se_st`` its params
+    and state; CK_MODAL_DEMAND: the modal loop on the demand vector ``se_prm``
+    (:func:`~bbh_core.control.demand.demand_value`), the last demand into ``se_st[0]``.  Stops after a period that latched a fault (Python words the cause) and before
     finishing one that fails (Python raises); ``info`` (4,) int64 gets the periods done, the
     RUN_* outcome, its detail (fault index) and the soft-limit refusals.
 
@@ -210,8 +219,14 @@ def run_periods(n_max, k0, dt_s, sense, hip_index, hipc, est, legs, se_prm, se_s
             info[I_CODE] = RUN_ESTIMATOR_ERROR
             info[I_DETAIL] = ne
             return
-        self_excited_update(out[na + leg1] + out[na + leg2], y_meas, leg1, leg2, modal_hip,
-                            t_s, se_prm, se_st, modal_prm, modal_st, raw_drive)
+        if ctrl_kind == CK_SELF_EXCITED:
+            self_excited_update(out[na + leg1] + out[na + leg2], y_meas, leg1, leg2, modal_hip,
+                                t_s, se_prm, se_st, modal_prm, modal_st, raw_drive)
+        else:
+            demand_m = demand_value(se_prm, t_s)
+            se_st[0] = demand_m
+            modal_update(demand_m, 0.0, y_meas, leg1, leg2, modal_hip, t_s, modal_prm,
+                         modal_st, raw_drive)
         if clip_drive(raw_drive, clipped) >= 0:
             info[I_CODE] = RUN_CONTROLLER_NON_FINITE
             return
@@ -554,11 +569,26 @@ class HopperLoop:
 
     def _batch_ready(self) -> bool:
         """Whether :func:`run_periods` can run the next periods: the fast path, articulated
-        legs, and the self-excited controller engaged with no switch pending."""
+        legs, no switch pending, and a controller it runs: self-excited once engaged, modal,
+        or the sine excitation once engaged."""
         sw = self.switcher
-        return (self.fast and self.estimator.leg_kind == 'articulated' and sw._pending is None
-                and type(sw.active) is SelfExcitedController
-                and sw.active.force_bias_n is not None)
+        if not (self.fast and self.estimator.leg_kind == 'articulated' and sw._pending is None):
+            return False
+        kind = type(sw.active)
+        if kind is SelfExcitedController:
+            return sw.active.force_bias_n is not None
+        if kind is SineExcitationController:
+            return sw.active.t0_s is not None
+        return kind is ModalController
+
+    @staticmethod
+    def _controller_args(ctrl):
+        """(ctrl_kind, params, state) of :func:`run_periods` for the active controller."""
+        if type(ctrl) is SelfExcitedController:
+            return CK_SELF_EXCITED, ctrl.params, ctrl.state
+        if type(ctrl) is SineExcitationController:
+            return CK_MODAL_DEMAND, ctrl.demand_parameters(), np.zeros(1)
+        return CK_MODAL_DEMAND, ctrl.demand.parameters(), np.zeros(1)
 
     def _batch_args(self):
         """The argument groups of :func:`run_periods` (all views of the objects' state)."""
@@ -586,8 +616,8 @@ class HopperLoop:
 
     def advance(self, n_periods: int) -> None:
         """Run ``n_periods`` periods: :meth:`step` by step, or many in one compiled call
-        (:func:`run_periods`) while the self-excited controller is engaged and no switch
-        or settling change is due.  Same results as calling :meth:`step` that often,
+        (:func:`run_periods`) while :meth:`_batch_ready` (self-excited engaged, modal, or
+        the sine excitation engaged) and no switch or settling change is due.  Same results as calling :meth:`step` that often,
         :attr:`last_estimate` included, except after an estimator error in a batch
         (then None: the batch builds no estimate of the periods before it).
 
@@ -627,14 +657,18 @@ class HopperLoop:
                 log.hop_count) if log is not None else self._no_log()
         info = np.zeros(4, dtype=np.int64)
         drive = self.switcher.last_drive.copy()
+        ctrl_kind, ctrl_prm, ctrl_st = self._controller_args(ctrl)
         run_periods(n, k0, self.dt_s, self._sense_args, hip_index, hipc, est_args, legs,
-                    ctrl.params, ctrl.state, ctrl.loop.params, ctrl.loop.state, self._raw_drive,
+                    ctrl_kind, ctrl_prm, ctrl_st, ctrl.loop.params, ctrl.loop.state,
+                    self._raw_drive,
                     np.zeros(len(hw.names)), drive, safety.state, safety._drive,
                     safety.limits.watchdog_periods, safety.edge_m, hw.dither_amplitude_v,
                     hw.config.dither_frequency_hz, self._answer_tail, plant_args, row0,
                     (*logs, plant._base_idx, plant._base_free, plant._pinned), info)
         done, code = int(info[I_DONE]), int(info[I_CODE])
         # the objects' derived attributes, as step() leaves them
+        if ctrl_kind == CK_MODAL_DEMAND and done > 0:
+            ctrl.last_demand_m = float(ctrl_st[0])
         safety.counters.soft_limit_refusals += int(info[I_REFUSALS])
         measured = MeasuredState(hw._y.copy(), hw._p.copy())
         hw.measured = measured

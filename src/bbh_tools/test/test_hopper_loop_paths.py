@@ -2,7 +2,7 @@
 
 ``HopperLoop.fast`` runs each stage as compiled calls on the objects' own explicit state;
 ``HopperLoop.advance`` runs whole periods in compiled batches while the self-excited
-controller is engaged; with ``fast`` off the loop calls the objects' methods (what the
+controller is engaged or the modal loop runs (modal on any demand, the engaged sine); with ``fast`` off the loop calls the objects' methods (what the
 nodes call).  All must give the same log, estimates, plant state and safety state, also
 through a fall and a latched sensor fault, and since the state is explicit either path
 can take over at any period.
@@ -26,6 +26,16 @@ def _planar():
 
 def _vertical():
     return in_process_loop(scenarios.load(ROOT, 'bbh2_self_excited'), 0.02)   # ./bbh run
+
+
+def _sine():
+    """Modal hold (settling for 1.5 s), then the 3 Hz sine from 2 s: it lifts off."""
+    return in_process_loop(scenarios.load(ROOT, 'bbh2_sine_excitation'), 3.0)
+
+
+def _square():
+    """Modal on a 0.5 Hz square demand with the 10 % dither (bbh2_square_wave)."""
+    return in_process_loop(scenarios.load(ROOT, 'bbh2_square_wave'), 0.1)
 
 
 def _run(loop, n, fast_from=0):
@@ -96,6 +106,35 @@ def test_compiled_batches_equal_the_object_path(make, n):
     slow, estimates = _run(make(), n, fast_from=None)
     batched = _advance(make(), n)
     assert batched[0].log.hop_count[-1] >= 1
+    _assert_same((slow, estimates[-1:]), batched)
+
+
+@pytest.mark.parametrize('make, n', [(_sine, 3500), (_square, 4200)])
+def test_modal_loop_batches_equal_the_object_path(make, n):
+    """advance() with the modal loop: the sine scenario batches its modal hold after the
+    settling, switches to the sine at 2 s period by period and batches it from the next
+    period (3 Hz: the feet leave the ground); the square wave batches from the end of the
+    settling, through its level changes at 2 s and 3 s.  Same bits as the objects' path,
+    the controller's last demand included."""
+    slow, estimates = _run(make(), n, fast_from=None)
+    loop = make()
+    batches = []
+    real = loop._run_batch
+
+    def counting(k0, m, *args):
+        batches.append((k0, m))
+        return real(k0, m, *args)
+    loop._run_batch = counting
+    batched = _advance(loop, n)
+    assert sum(m for _, m in batches) > 0.5 * n                 # most periods ran batched
+    assert batched[0].switcher.active_name == slow.switcher.active_name
+    assert batched[0].switcher.active.last_demand_m == slow.switcher.active.last_demand_m
+    if make is _sine:
+        assert batched[0].switcher.active_name == 'sine_excitation'
+        assert not slow.log.in_contact[-1000:].all()             # lifted off at 3 Hz
+    else:
+        demand = np.array([slow.switcher.active.demand(t) for t in slow.log.time_s])
+        assert {-0.002, 0.002} <= set(np.round(demand, 6))      # both levels were run
     _assert_same((slow, estimates[-1:]), batched)
 
 

@@ -5,9 +5,15 @@ import math
 from dataclasses import dataclass
 from typing import Any, Mapping
 
+import numpy as np
+
+from .._jit import njit
 from ..params import ParamSpec, ParamsError, validate
 
 DEMAND_KINDS = ('constant', 'square', 'sine', 'chirp')
+# Demand.parameters(): the kind's index in DEMAND_KINDS, then the fields in order
+(DP_KIND, DP_OFFSET, DP_AMPLITUDE, DP_FREQUENCY, DP_END_FREQUENCY, DP_DURATION, DP_START) = range(7)
+N_DP = 7
 
 
 def demand_specs(prefix: str = 'demand') -> list[ParamSpec]:
@@ -56,6 +62,32 @@ class Demand:
         tc = min(tau, dur)
         phase = f0 * tc + 0.5 * (f1 - f0) / dur * tc * tc + f1 * max(0.0, tau - dur)
         return self.offset_m + self.amplitude_m * math.sin(2.0 * math.pi * phase)
+
+    def parameters(self) -> np.ndarray:
+        """This demand as the vector (N_DP,) :func:`demand_value` evaluates."""
+        return np.array([DEMAND_KINDS.index(self.kind), self.offset_m, self.amplitude_m,
+                         self.frequency_hz, self.chirp_end_frequency_hz, self.chirp_duration_s,
+                         self.start_s], dtype=float)
+
+
+@njit
+def demand_value(prm, t_s):
+    """y_d(t_s) [m] of the demand vector ``prm`` (N_DP,): :meth:`Demand.__call__`, the same
+    operations in the same order (compiled runs of whole periods use it)."""
+    kind = int(prm[DP_KIND])
+    tau = t_s - prm[DP_START]
+    offset, amplitude = prm[DP_OFFSET], prm[DP_AMPLITUDE]
+    if kind == 0 or tau < 0.0:
+        return offset
+    if kind == 1:
+        phase = (tau * prm[DP_FREQUENCY]) % 1.0
+        return offset + (amplitude if phase < 0.5 else -amplitude)
+    if kind == 2:
+        return offset + amplitude * math.sin(2.0 * math.pi * prm[DP_FREQUENCY] * tau)
+    f0, f1, dur = prm[DP_FREQUENCY], prm[DP_END_FREQUENCY], prm[DP_DURATION]
+    tc = min(tau, dur)
+    phase = f0 * tc + 0.5 * (f1 - f0) / dur * tc * tc + f1 * max(0.0, tau - dur)
+    return offset + amplitude * math.sin(2.0 * math.pi * phase)
 
 
 def make_demand(values: Mapping[str, Any], prefix: str = 'demand') -> Demand:

@@ -14,6 +14,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..params import ParamSpec, RobotParams
+from .demand import Demand
 from .modal import ModalLoop, _sub, modal_specs
 
 
@@ -62,6 +63,13 @@ class SineExcitationController:
             self.t0_s = t_s
         return self.offset_m + self.amplitude_m * math.sin(
             2.0 * math.pi * self.frequency_hz * (t_s - self.t0_s))
+
+    def demand_parameters(self) -> np.ndarray:
+        """The engaged demand as a sine :class:`~.demand.Demand` vector (N_DP,) from t_0 (set)."""
+        if self.t0_s is None:
+            raise RuntimeError('sine_excitation has not engaged: t_0 is not set yet')
+        return Demand('sine', self.offset_m, self.amplitude_m, self.frequency_hz,
+                      self.frequency_hz, 1.0, self.t0_s).parameters()
 
     def update(self, state, t_s: float) -> np.ndarray:
         self.last_demand_m = self.demand_m(t_s)
