@@ -381,3 +381,18 @@ def test_self_excited_hops_only_above_the_lift_off_threshold():
     assert abs(_free_foot_max_extension(s_t)) < 1e-3
     assert _free_foot_max_extension(0.01) < -2e-3       # spring stays compressed by > 2 mm
     assert _free_foot_max_extension(0.02) > 2e-3        # flight: body 2 mm above touch-down
+
+
+def test_the_engaged_sine_excitation_is_a_sine_demand():
+    """demand_parameters(), which HopperLoop's compiled batches evaluate
+    (control.demand.demand_value), gives the controller's own demand bit for bit."""
+    from bbh_core.control.demand import demand_value
+    ctrl = SineExcitationController.from_values(config_values(**{
+        'sine_excitation.frequency_hz': 2.0}), ROBOT)
+    with pytest.raises(RuntimeError, match='not engaged'):
+        ctrl.demand_parameters()
+    ctrl.demand_m(2.0)                                         # engages: t_0 = 2 s
+    prm = ctrl.demand_parameters()
+    times = np.arange(2000, 9000) * DT
+    assert all(demand_value(prm, t) == ctrl.demand_m(t) for t in times)
+    assert max(abs(demand_value(prm, t)) for t in times) == pytest.approx(2e-3, rel=1e-6)
