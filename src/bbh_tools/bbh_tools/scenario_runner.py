@@ -404,8 +404,9 @@ def summary(out: dict) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog='bbh run', description=__doc__)
-    parser.add_argument('scenario', help='demo, or one of config/scenarios/*.yaml: '
-                        + ', '.join(scenarios.available(ROOT)))
+    parser.add_argument('scenario', help='demo, one of config/scenarios/*.yaml: '
+                        + ', '.join(scenarios.available(ROOT))
+                        + '; or the path of a scenario file of your own (ending in .yaml)')
     parser.add_argument('--json', action='store_true', help='print the metrics as one JSON object')
     parser.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
     parser.add_argument('--out', type=pathlib.Path, help='run directory (default runs/...)')
@@ -420,6 +421,7 @@ def main(argv: list[str] | None = None) -> int:
     except scenarios.ScenarioError as exc:
         _say(f'error: {exc}')
         return 2
+    name = sc.name                                  # a file's stem when given as a path
     if args.in_process and (sc.analysis not in IN_PROCESS_ANALYSES
                             or sc.graph != 'estimator_chain'):
         _say(f'error: --in-process: scenario {name} (analysis {sc.analysis}, graph {sc.graph}) '

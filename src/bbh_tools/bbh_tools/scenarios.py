@@ -1,4 +1,5 @@
-"""Scenario files (``config/scenarios/<name>.yaml``): what to run, record and analyse.
+"""Scenario files (``config/scenarios/<name>.yaml``, or any ``*.yaml`` path): what to run,
+record and analyse.
 
 A scenario file is YAML with two sections::
 
@@ -140,13 +141,23 @@ def _require(doc: dict, key: str, kind, path: pathlib.Path, default=None):
 
 
 def load(root: pathlib.Path, name: str) -> Scenario:
-    """Read and validate ``root/config/scenarios/<name>.yaml``.
+    """Read and validate ``root/config/scenarios/<name>.yaml``, or, when ``name`` ends in
+    ``.yaml``, that file (a scenario of one's own, relative to the current directory; its
+    ``params`` entries are still relative to ``root``).  The scenario is named after the
+    file's stem.
 
     :raises ScenarioError: naming the file and key that is missing or wrong.
     """
-    path = root / SCENARIO_DIR / f'{name}.yaml'
-    if not path.is_file():
-        raise ScenarioError(f'unknown scenario {name!r}; available: {", ".join(available(root))}')
+    if name.endswith('.yaml'):
+        path = pathlib.Path(name).expanduser().resolve()
+        if not path.is_file():
+            raise ScenarioError(f'scenario file {name!r} does not exist')
+        name = path.stem
+    else:
+        path = root / SCENARIO_DIR / f'{name}.yaml'
+        if not path.is_file():
+            raise ScenarioError(f'unknown scenario {name!r}; available: '
+                                f'{", ".join(available(root))} (or give a path ending in .yaml)')
     try:
         doc = yaml.safe_load(path.read_text()) or {}
     except yaml.YAMLError as exc:

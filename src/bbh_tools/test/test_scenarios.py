@@ -127,3 +127,26 @@ def test_only_the_trends_the_thesis_reports_are_checked():
     assert 'frequency' not in text.split('thesis trends:')[1]
     out['trends'] = {'amplitude_rises': False, 'frequency_falls': None}
     assert 'rises with the swept value: not met; hop frequency falls with it: -' in summary(out)
+
+
+def test_a_scenario_file_of_ones_own_runs_from_its_path(tmp_path, capsys, monkeypatch):
+    """``./bbh run my_sweep.yaml --in-process``: a file outside config/scenarios (here the
+    sine scenario of §4.3.2 at 1 and 3 Hz only) runs under its stem, with its params files
+    still taken from the repository; 1 Hz stays on the ground (Fig 4.13), 3 Hz lifts off
+    every cycle from 4 s (Fig 4.15)."""
+    import json
+    from bbh_tools import scenario_runner
+    monkeypatch.setattr(scenario_runner, 'ROOT', REPO)
+    text = (REPO / 'config' / 'scenarios' / 'bbh2_sine_excitation.yaml').read_text()
+    mine = tmp_path / 'my_sine.yaml'
+    mine.write_text(text.replace('values: [1.0, 2.0, 3.0]', 'values: [1.0, 3.0]'))
+    monkeypatch.chdir(tmp_path)
+    assert scenario_runner.main(['my_sine.yaml', '--in-process', '--json', '--workers', '1',
+                                 '--out', str(tmp_path / 'out')]) == 0
+    out = json.loads(capsys.readouterr().out)
+    one, three = out['runs']
+    assert (one['value'], three['value']) == (1.0, 3.0)
+    assert one['lift_off_fraction'] in (0.0, None) and three['lift_off_fraction'] == 1.0
+    assert (tmp_path / 'out' / 'my_sine.png').is_file()
+    assert scenario_runner.main([str(tmp_path / 'nope.yaml'), '--in-process']) == 2
+    assert "scenario file" in capsys.readouterr().err
