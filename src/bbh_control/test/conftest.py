@@ -9,7 +9,10 @@ import yaml
 REPO = pathlib.Path(__file__).resolve().parents[3]
 BBH1 = REPO / 'config' / 'bbh1.yaml'
 # ROS_DOMAIN_IDs of the est helper: 130-139
-DOMAIN_CONTROLLER, DOMAIN_ESTIMATOR, DOMAIN_UNKNOWN = 131, 132, 133
+DOMAIN_ESTIMATOR, DOMAIN_UNKNOWN = 132, 133
+# One domain per controller-graph context: on one domain in one process Fast DDS (Jazzy) can
+# keep a destroyed context's endpoints matched in the next one (see bbh_sim's test_sim_node).
+DOMAINS_CONTROLLER = (131, 130, 134, 135, 136, 137)
 
 FAKE_MODULE = '''
 import numpy as np

@@ -11,7 +11,7 @@ from bbh_msgs.msg import HwState, ValveCommand
 from bbh_msgs.srv import SwitchController
 from bbh_tools import node_support as ns
 
-from conftest import BBH1, DOMAIN_CONTROLLER, DOMAIN_UNKNOWN, write_params
+from conftest import BBH1, DOMAINS_CONTROLLER, DOMAIN_UNKNOWN, write_params
 
 
 class FakeHw(Node):
@@ -48,14 +48,21 @@ def _spin_until(executor, cond, timeout_s=10.0):
         executor.spin_once(timeout_sec=0.05)
 
 
+_controller_domains = iter(DOMAINS_CONTROLLER)
+
+
 @pytest.fixture
 def controller_graph(tmp_path, fake_plugin):
     from bbh_control.controller_node import ControllerNode
+    domain = next(_controller_domains, None)
+    if domain is None:
+        raise RuntimeError('DOMAINS_CONTROLLER (conftest.py) is used up: add a free domain '
+                           'of 130-139')
     overlay = write_params(tmp_path / 'overlay.yaml', {'bbh_controller': {'ros__parameters': {
         'switchable_controllers': ['offset_hold'], 'offset_hold': {'kp_per_m': 50.0}}}})
     ctx = rclpy.Context()
     rclpy.init(args=['--ros-args', '--params-file', str(BBH1), '--params-file', str(overlay)],
-               context=ctx, domain_id=DOMAIN_CONTROLLER)
+               context=ctx, domain_id=domain)
     node = ControllerNode(context=ctx)
     hw = FakeHw(ctx)
     ex = SingleThreadedExecutor(context=ctx)

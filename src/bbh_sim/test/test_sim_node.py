@@ -3,7 +3,7 @@
 A test node in the same executor answers each DaqSample with a DaqCommand
 (a fixed, period-dependent valve voltage), standing in for hw + controller,
 so the plant really moves and lock-step runs are compared period by period.
-ROS_DOMAIN_ID 125 (this helper's range is 120-129).
+ROS_DOMAIN_IDs 120-128 (this helper's range is 120-129): each context its own.
 """
 from __future__ import annotations
 
@@ -28,6 +28,11 @@ from bbh_tools import node_support as ns
 REPO = pathlib.Path(__file__).resolve().parents[3]
 BBH1 = REPO / 'config' / 'bbh1.yaml'
 DOMAIN = 125
+# One domain per `graph` context. On one domain in one process, Fast DDS (Jazzy) can keep a
+# destroyed context's service endpoints in the next context's graph; with uneven leftovers
+# (3 request readers, 2 reply writers) wait_for_service reports the service missing for good
+# (seen in 1 of 40 runs under load, and once in CI).
+GRAPH_DOMAINS = iter((120, 121, 122, 123, 124, 127, 128))
 DOMAIN_RECORDER_WAIT = 126     # its own domain: no participants left over from other tests
 MARKER_RATE_HZ = 100.0          # one MarkerArray every 10 periods of 1 ms
 
@@ -76,9 +81,13 @@ def graph(request):
     """
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = ns.REQUIRED_DISCOVERY_RANGE
     extra = [a for kv in getattr(request, 'param', []) for a in ('-p', kv)]
+    domain = next(GRAPH_DOMAINS, None)
+    if domain is None:
+        raise RuntimeError('test_sim_node: GRAPH_DOMAINS is used up; give each graph test a '
+                           'free domain of 120-129')
     rclpy.init(args=['--ros-args', '--params-file', str(BBH1),
                      '-p', 'startup_settle_s:=0.2',
-                     '-p', f'marker_rate_hz:={MARKER_RATE_HZ}', *extra], domain_id=DOMAIN)
+                     '-p', f'marker_rate_hz:={MARKER_RATE_HZ}', *extra], domain_id=domain)
     sim = responder = None
     try:
         sim = SimNode()
