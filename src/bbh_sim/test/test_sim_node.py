@@ -3,7 +3,8 @@
 A test node in the same executor answers each DaqSample with a DaqCommand
 (a fixed, period-dependent valve voltage), standing in for hw + controller,
 so the plant really moves and lock-step runs are compared period by period.
-ROS_DOMAIN_IDs 120-128 (this helper's range is 120-129): each context its own.
+ROS_DOMAIN_IDs 121-128 (this helper's range is 120-129; ./bbh bench uses 120): each
+context its own.
 """
 from __future__ import annotations
 
@@ -32,7 +33,7 @@ DOMAIN = 125
 # destroyed context's service endpoints in the next context's graph; with uneven leftovers
 # (3 request readers, 2 reply writers) wait_for_service reports the service missing for good
 # (seen in 1 of 40 runs under load, and once in CI).
-GRAPH_DOMAINS = iter((120, 121, 122, 123, 124, 127, 128))
+GRAPH_DOMAINS = iter((121, 122, 123, 124, 127, 128))
 DOMAIN_RECORDER_WAIT = 126     # its own domain: no participants left over from other tests
 MARKER_RATE_HZ = 100.0          # one MarkerArray every 10 periods of 1 ms
 
@@ -84,7 +85,7 @@ def graph(request):
     domain = next(GRAPH_DOMAINS, None)
     if domain is None:
         raise RuntimeError('test_sim_node: GRAPH_DOMAINS is used up; give each graph test a '
-                           'free domain of 120-129')
+                           'free domain of 121-129')
     rclpy.init(args=['--ros-args', '--params-file', str(BBH1),
                      '-p', 'startup_settle_s:=0.2',
                      '-p', f'marker_rate_hz:={MARKER_RATE_HZ}', *extra], domain_id=domain)
